@@ -1,0 +1,29 @@
+"""Key strings shared by writers and readers, so a renamed column breaks loudly in one place."""
+
+FORMAT_VERSION = 1
+
+# Folder layout of a dataset root (see docs/FORMAT.md).
+META_DIR = "meta"
+DATA_DIR = "data"
+FRAMES_DIR = "frames"
+GAZE_DIR = "gaze"
+SYNC_DIR = "sync"
+SALMAPS_DIR = "salmaps"
+INFO_FILE = "info.json"
+EPISODES_FILE = "episodes.parquet"
+
+# Per-frame columns of data/ep_XXXXXX.parquet.
+FRAME_INDEX = "frame_index"
+TIMESTAMP = "timestamp"  # simulator clock, seconds since the episode started
+ACTION_COLUMNS = ("steer", "gas", "brake")  # the oracle's clean labels
+EXECUTED_COLUMNS = ("exec_steer", "exec_gas", "exec_brake")  # what the car received
+POSE_COLUMNS = ("x", "y", "heading", "speed")
+TARGET_COLUMNS = ("target_x", "target_y")  # the oracle's look-ahead point
+REWARD = "reward"
+ZOOM = "zoom"  # top-down camera zoom in force when the frame was rendered
+
+# Per-episode metadata (episodes.parquet columns and the data file's schema metadata).
+EPISODE_INDEX = "episode_index"
+SPLIT_TRAIN = "train"
+SPLIT_TEST = "test"
+PARQUET_META_KEY = b"gazedrive"

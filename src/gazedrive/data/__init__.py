@@ -1,0 +1,1 @@
+"""On-disk episode datasets: writer, reader and torch datasets."""

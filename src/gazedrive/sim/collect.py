@@ -1,0 +1,216 @@
+"""Record oracle driving: one episode per track seed, in parallel worker processes."""
+
+from __future__ import annotations
+
+import math
+import multiprocessing as mp
+import shutil
+import signal
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from tqdm import tqdm
+
+from gazedrive import constants as K
+from gazedrive.config import StageConfig
+from gazedrive.data.store import DatasetWriter, Episode, episode_name, rebuild_index, write_episode
+from gazedrive.errors import GazedriveError
+from gazedrive.sim.env import ENV_ID, FPS, CarRacingSimulator
+from gazedrive.sim.oracle import OracleParams, PurePursuitOracle
+
+
+@dataclass(frozen=True)
+class CollectConfig(StageConfig):
+    episodes: int = 10
+    seed: int = 0  # episode i drives track seed `seed * 10_000 + i`
+    max_steps: int = 1000
+    noise: float = 0.0  # std of the steering perturbation executed (labels stay clean)
+    noise_correlation: float = 0.9  # AR(1) coefficient per step: perturbations last ~10 steps
+    camera: str = "top"
+    oracle: dict = field(default_factory=lambda: asdict(OracleParams()))
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.episodes, int) or self.episodes <= 0:
+            raise ValueError(f"episodes must be a positive whole number, got {self.episodes}")
+        if self.max_steps <= 0:
+            raise ValueError(f"max_steps must be positive, got {self.max_steps}")
+        if not (math.isfinite(self.noise) and self.noise >= 0):
+            raise ValueError(f"noise must be a number ≥ 0, got {self.noise}")
+        if not 0 <= self.noise_correlation < 1:
+            raise ValueError(f"noise_correlation must be in [0, 1), got {self.noise_correlation}")
+        if self.camera != "top":
+            raise ValueError(f"camera must be 'top', got {self.camera!r}")
+        OracleParams(**self.oracle)
+
+    def track_seed(self, episode: int) -> int:
+        return self.seed * 10_000 + episode
+
+
+def record_episode(config: CollectConfig, episode: int) -> Episode:
+    """Drive one track with the oracle and return everything the recorder keeps."""
+    seed = config.track_seed(episode)
+    sim = CarRacingSimulator(max_steps=config.max_steps)
+    try:
+        frame = sim.reset(seed)
+        track = sim.track()
+        oracle = PurePursuitOracle(track, OracleParams(**config.oracle))
+        rng = np.random.default_rng([config.seed, episode, 1])
+        frames, rows, perturbation, total = [], [], 0.0, 0.0
+        lap_finished = False
+        innovation = config.noise * math.sqrt(1 - config.noise_correlation**2)
+        while True:
+            car = sim.car_state()
+            decision = oracle.act(car)
+            executed = decision.action.copy()
+            if config.noise > 0:
+                perturbation = config.noise_correlation * perturbation + innovation * rng.normal()
+                executed[0] = np.clip(executed[0] + perturbation, -1.0, 1.0)
+            frames.append(frame)
+            rows.append(
+                (len(rows), sim.sim_time, *decision.action, *executed,
+                 car.x, car.y, car.heading, car.speed, *decision.target, sim.zoom)
+            )
+            result = sim.step(executed)
+            total += result.reward
+            rows[-1] = (*rows[-1], result.reward)
+            frame = result.frame
+            if result.terminated or result.truncated:
+                lap_finished = result.lap_finished
+                break
+        tiles = sim.tiles_visited()
+    finally:
+        sim.close()
+    columns = [K.FRAME_INDEX, K.TIMESTAMP, *K.ACTION_COLUMNS, *K.EXECUTED_COLUMNS,
+               *K.POSE_COLUMNS, *K.TARGET_COLUMNS, K.ZOOM, K.REWARD]
+    table = pd.DataFrame(rows, columns=columns)
+    table[K.FRAME_INDEX] = table[K.FRAME_INDEX].astype(np.int32)
+    for c in columns[2:]:
+        table[c] = table[c].astype(np.float32 if c != K.TIMESTAMP else np.float64)
+    times = table[K.TIMESTAMP].to_numpy()
+    meta = {
+        "seed": seed,
+        "return": float(total),
+        "lap_finished": bool(lap_finished),
+        "tiles_visited": tiles,
+        "track_tiles": len(track),
+        "lap_fraction": tiles / len(track),
+        "camera": config.camera,
+        "fps": FPS,
+        # A real session's operator presses a key as the drive starts and ends; both the
+        # simulator log and the gaze recorder log it, which is what the sync stage aligns.
+        "sync_markers": {"start": float(times[0]), "end": float(times[-1])},
+    }
+    return Episode(np.stack(frames).astype(np.uint8), table, track, meta)
+
+
+def _worker_init() -> None:
+    # Ctrl-C goes to the parent, which stops the pool; workers never die mid-rename.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _collect_one(args: tuple[dict, str, int]) -> dict:
+    config_dict, root, episode = args
+    config = CollectConfig(**config_dict)
+    ep = record_episode(config, episode)
+    write_episode(root, episode, ep)
+    return {"episode": episode, "frames": len(ep.table), **ep.meta}
+
+
+def prepare_output(out: Path, config: CollectConfig, resume: bool, overwrite: bool) -> list[int]:
+    """Check the output folder and return the episode indices still to record."""
+    info_path = out / K.META_DIR / K.INFO_FILE
+    if resume and overwrite:
+        raise GazedriveError("choose one of --resume and --overwrite, not both")
+    if out.exists() and not out.is_dir():
+        raise GazedriveError(f"{out}: exists and is not a folder")
+    existing = out.is_dir() and any(out.iterdir())
+    if existing and overwrite:
+        if not info_path.is_file():
+            raise GazedriveError(f"{out}: not a gazedrive dataset; refusing to delete it with --overwrite")
+        shutil.rmtree(out)
+        existing = False
+    if existing and not resume:
+        raise GazedriveError(
+            f"{out}: folder is not empty; pass --resume to continue it or --overwrite to replace it"
+        )
+    if existing and resume:
+        _check_resumable(info_path, config)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".write-probe"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise GazedriveError(f"{out}: cannot write there ({exc.strerror or exc})") from exc
+    done = {int(p.stem[3:]) for p in (out / K.DATA_DIR).glob("ep_*.parquet")} if resume else set()
+    return [i for i in range(config.episodes) if i not in done]
+
+
+def _check_resumable(info_path: Path, config: CollectConfig) -> None:
+    import json
+
+    try:
+        previous = json.loads(info_path.read_text()).get("collect", {})
+    except (OSError, json.JSONDecodeError) as exc:
+        raise GazedriveError(f"{info_path}: cannot read it to resume ({exc})") from exc
+    # More episodes may be added on resume; anything else would mix two kinds of data.
+    mine = {k: v for k, v in config.to_dict().items() if k != "episodes"}
+    theirs = {k: v for k, v in previous.items() if k != "episodes"}
+    differ = sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))
+    if differ:
+        raise GazedriveError(
+            f"{info_path}: cannot resume with different settings ({', '.join(differ)}); "
+            "use the original ones or --overwrite"
+        )
+
+
+def dataset_info(config: CollectConfig) -> dict:
+    return {
+        "env_id": ENV_ID,
+        "fps": FPS,
+        "frame_shape": [96, 96, 3],
+        "camera": config.camera,
+        "timestamp_clock": "simulator seconds since the first frame",
+        "collect": config.to_dict(),
+    }
+
+
+def collect(
+    config: CollectConfig,
+    out: str | Path,
+    workers: int = 1,
+    resume: bool = False,
+    overwrite: bool = False,
+    progress: bool = True,
+) -> pd.DataFrame:
+    """Record ``config.episodes`` episodes into ``out`` and return the episode index.
+
+    Interrupting it (Ctrl-C) keeps every finished episode; ``resume=True`` records the rest.
+    """
+    if workers <= 0:
+        raise GazedriveError(f"--workers must be a positive whole number, got {workers}")
+    out = Path(out)
+    todo = prepare_output(out, config, resume, overwrite)
+    DatasetWriter(out, dataset_info(config))
+    jobs = [(config.to_dict(), str(out), i) for i in todo]
+    bar = tqdm(total=len(jobs), desc="collect", unit="ep", disable=not progress)
+    try:
+        if workers == 1 or len(jobs) <= 1:
+            for job in jobs:
+                _update(bar, _collect_one(job))
+        else:
+            ctx = mp.get_context("spawn")  # pygame/SDL state must not be forked
+            with ctx.Pool(min(workers, len(jobs)), initializer=_worker_init) as pool:
+                for result in pool.imap_unordered(_collect_one, jobs):
+                    _update(bar, result)
+    finally:
+        bar.close()
+        index = rebuild_index(out)
+    return index
+
+
+def _update(bar: tqdm, result: dict) -> None:
+    bar.set_postfix_str(f"{episode_name(result['episode'])} return {result['return']:.0f}")
+    bar.update(1)

@@ -1,0 +1,114 @@
+"""Gymnasium CarRacing-v3, headless, behind gazedrive's simulator interface."""
+
+from __future__ import annotations
+
+import os
+
+# Headless by default: CarRacing renders through pygame, which needs no screen with this.
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+
+import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
+
+from gazedrive.sim.base import CarState, StepResult  # noqa: E402
+from gazedrive.sim.camera import HUD_FRACTION, TopDownCamera, zoom_at  # noqa: E402
+
+ENV_ID = "CarRacing-v3"
+FPS = 50.0
+DEFAULT_MAX_STEPS = 1000
+
+
+def make_env(max_steps: int = DEFAULT_MAX_STEPS, render_mode: str | None = None) -> gym.Env:
+    """A CarRacing-v3 environment with the standard 96×96 observations and a step limit."""
+    if max_steps <= 0:
+        raise ValueError(f"max_steps must be a positive number of steps, got {max_steps}")
+    return gym.make(ENV_ID, max_episode_steps=max_steps, render_mode=render_mode)
+
+
+def hud_rows(height: int) -> int:
+    return round(height * HUD_FRACTION)
+
+
+def mask_hud(frames: np.ndarray) -> np.ndarray:
+    """Zero the HUD rows (speed, steering and wheel indicators show the action itself).
+
+    Works on one frame (H, W, C) or a batch (..., H, W, C); returns a copy.
+    """
+    if frames.ndim < 3:
+        raise ValueError(f"expected frames shaped (..., H, W, C), got {frames.shape}")
+    out = np.array(frames, copy=True)
+    rows = hud_rows(frames.shape[-3])
+    if rows:
+        out[..., -rows:, :, :] = 0
+    return out
+
+
+class HudMask(gym.ObservationWrapper):
+    """Observation wrapper that blanks the HUD for learning inputs (the recorder keeps it)."""
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        return mask_hud(observation)
+
+
+class CarRacingSimulator:
+    """CarRacing-v3 with the opening zoom skipped and car state exposed.
+
+    The opening animation zooms in over the first simulated second; frames from it show the
+    world at another scale. Setting the env clock to one second before the first render
+    skips it, so every recorded frame uses the same camera.
+    """
+
+    fps = FPS
+
+    def __init__(self, max_steps: int = DEFAULT_MAX_STEPS, skip_zoom: bool = True) -> None:
+        self.env = make_env(max_steps)
+        self.skip_zoom = skip_zoom
+        self.camera = TopDownCamera(96, 96)
+        self._steps = 0
+
+    @property
+    def _u(self):  # the unwrapped CarRacing instance
+        return self.env.unwrapped
+
+    def reset(self, seed: int) -> np.ndarray:
+        frame, _ = self.env.reset(seed=int(seed))
+        self._steps = 0
+        if self.skip_zoom:
+            self._u.t = 1.0
+            frame = self._u._render("state_pixels")
+        return frame
+
+    def step(self, action: np.ndarray) -> StepResult:
+        action = np.asarray(action, dtype=np.float32)
+        if action.shape != (3,) or not np.all(np.isfinite(action)):
+            raise ValueError(f"action must be 3 finite numbers (steer, gas, brake), got {action}")
+        frame, reward, terminated, truncated, info = self.env.step(action)
+        self._steps += 1
+        return StepResult(
+            frame, float(reward), bool(terminated), bool(truncated), bool(info.get("lap_finished"))
+        )
+
+    def car_state(self) -> CarState:
+        hull = self._u.car.hull
+        vx, vy = hull.linearVelocity
+        return CarState(
+            float(hull.position[0]), float(hull.position[1]), float(hull.angle), float(np.hypot(vx, vy))
+        )
+
+    def track(self) -> np.ndarray:
+        return np.asarray(self._u.track, dtype=np.float64)
+
+    @property
+    def sim_time(self) -> float:
+        return self._steps / self.fps
+
+    @property
+    def zoom(self) -> float:
+        return zoom_at(self._u.t)
+
+    def tiles_visited(self) -> int:
+        return int(self._u.tile_visited_count)
+
+    def close(self) -> None:
+        self.env.close()
