@@ -8,14 +8,34 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import pkgutil
 import sys
 from collections.abc import Sequence
 
 from gazedrive import __version__
 from gazedrive.errors import GazedriveError
 
-# Order here is the order `gazedrive --help` lists the verbs: the pipeline's order.
-VERB_MODULES = ("collect", "info")
+# `gazedrive --help` lists the verbs in pipeline order; any other verb module follows.
+VERB_ORDER = (
+    "collect",
+    "info",
+    "drive",
+    "gaze",
+    "sync",
+    "salmaps",
+    "train",
+    "evaluate",
+    "report",
+    "reproduce",
+    "export",
+)
+
+
+def verb_modules() -> list[str]:
+    """Every module of this package that defines ``register``, in pipeline order."""
+    names = [m.name for m in pkgutil.iter_modules(__path__) if m.name not in ("common", "__main__")]
+    return sorted(names, key=lambda n: (VERB_ORDER.index(n) if n in VERB_ORDER else 99, n))
+
 
 DESCRIPTION = """\
 Attention-guided behavioral cloning for autonomous driving.
@@ -35,8 +55,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"gazedrive {__version__}")
     sub = parser.add_subparsers(dest="verb", metavar="VERB", required=True)
-    for name in VERB_MODULES:
-        importlib.import_module(f"gazedrive.cli.{name}").register(sub)
+    for name in verb_modules():
+        module = importlib.import_module(f"gazedrive.cli.{name}")
+        if hasattr(module, "register"):
+            module.register(sub)
     return parser
 
 

@@ -29,12 +29,16 @@ def register(sub: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--out", required=True, help="output dataset folder")
-    p.add_argument("--episodes", type=positive_int, default=10, help="episodes to record (default 10)")
+    p.add_argument(
+        "--episodes", type=positive_int, default=10, help="episodes to record (default 10)"
+    )
     p.add_argument("--workers", type=positive_int, default=1, help="parallel processes (default 1)")
     p.add_argument("--seed", type=int, default=0, help="base seed of the tracks (default 0)")
     p.add_argument("--max-steps", type=positive_int, default=1000, help="step limit per episode")
     p.add_argument(
-        "--noise", type=float, default=0.0,
+        "--noise",
+        type=float,
+        default=0.0,
         help="std of a correlated steering perturbation the car executes; labels stay the "
         "oracle's clean action, so the data shows recoveries (default 0)",
     )
@@ -54,7 +58,11 @@ def run(args: argparse.Namespace) -> int:
         )
     except ValueError as exc:
         raise GazedriveError(str(exc)) from exc
-    index = collect(config, args.out, args.workers, args.resume, args.overwrite, not args.no_progress)
+    index = collect(
+        config, args.out, args.workers, args.resume, args.overwrite, not args.no_progress
+    )
     laps = int(index["lap_finished"].sum()) if len(index) else 0
-    print(f"{args.out}: {len(index)} episodes, {int(index['length'].sum())} frames, {laps} laps finished")
+    print(
+        f"{args.out}: {len(index)} episodes, {int(index['length'].sum())} frames, {laps} laps finished"
+    )
     return 0

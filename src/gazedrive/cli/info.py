@@ -18,16 +18,22 @@ def run(args: argparse.Namespace) -> int:
     reader = DatasetReader(args.dataset)
     eps = reader.episodes
     print(f"dataset      {reader.root}")
-    print(f"simulator    {reader.info.get('env_id')} @ {reader.info.get('fps')} fps, "
-          f"camera {reader.info.get('camera')}, frames {reader.info.get('frame_shape')}")
+    print(
+        f"simulator    {reader.info.get('env_id')} @ {reader.info.get('fps')} fps, "
+        f"camera {reader.info.get('camera')}, frames {reader.info.get('frame_shape')}"
+    )
     if not len(eps):
         print("episodes     0")
         return 0
-    print(f"episodes     {len(eps)}  (train {int((eps['split'] == K.SPLIT_TRAIN).sum())}, "
-          f"test {int((eps['split'] == K.SPLIT_TEST).sum())})")
+    print(
+        f"episodes     {len(eps)}  (train {int((eps['split'] == K.SPLIT_TRAIN).sum())}, "
+        f"test {int((eps['split'] == K.SPLIT_TEST).sum())})"
+    )
     print(f"frames       {int(eps['length'].sum())}  (mean {eps['length'].mean():.0f} per episode)")
-    print(f"mean return  {eps['return'].mean():.1f}  (min {eps['return'].min():.1f}, "
-          f"max {eps['return'].max():.1f})")
+    print(
+        f"mean return  {eps['return'].mean():.1f}  (min {eps['return'].min():.1f}, "
+        f"max {eps['return'].max():.1f})"
+    )
     print(f"laps         {int(eps['lap_finished'].sum())} of {len(eps)} finished")
     gaze = sorted((reader.root / K.GAZE_DIR).glob("ep_*.parquet"))
     salmaps = sorted(p.name for p in (reader.root / K.SALMAPS_DIR).glob("*") if p.is_dir())

@@ -177,7 +177,9 @@ class DatasetReader:
             with np.load(path, allow_pickle=False) as npz:
                 return npz[key]
         except (zipfile.BadZipFile, OSError, ValueError, KeyError, EOFError) as exc:
-            raise GazedriveError(f"{path}: corrupt frames file, cannot read {key!r} ({exc})") from exc
+            raise GazedriveError(
+                f"{path}: corrupt frames file, cannot read {key!r} ({exc})"
+            ) from exc
 
     def load_frames(self, index: int) -> np.ndarray:
         return self._load_npz(index, "frames")

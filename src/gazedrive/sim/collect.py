@@ -69,8 +69,18 @@ def record_episode(config: CollectConfig, episode: int) -> Episode:
                 executed[0] = np.clip(executed[0] + perturbation, -1.0, 1.0)
             frames.append(frame)
             rows.append(
-                (len(rows), sim.sim_time, *decision.action, *executed,
-                 car.x, car.y, car.heading, car.speed, *decision.target, sim.zoom)
+                (
+                    len(rows),
+                    sim.sim_time,
+                    *decision.action,
+                    *executed,
+                    car.x,
+                    car.y,
+                    car.heading,
+                    car.speed,
+                    *decision.target,
+                    sim.zoom,
+                )
             )
             result = sim.step(executed)
             total += result.reward
@@ -82,8 +92,16 @@ def record_episode(config: CollectConfig, episode: int) -> Episode:
         tiles = sim.tiles_visited()
     finally:
         sim.close()
-    columns = [K.FRAME_INDEX, K.TIMESTAMP, *K.ACTION_COLUMNS, *K.EXECUTED_COLUMNS,
-               *K.POSE_COLUMNS, *K.TARGET_COLUMNS, K.ZOOM, K.REWARD]
+    columns = [
+        K.FRAME_INDEX,
+        K.TIMESTAMP,
+        *K.ACTION_COLUMNS,
+        *K.EXECUTED_COLUMNS,
+        *K.POSE_COLUMNS,
+        *K.TARGET_COLUMNS,
+        K.ZOOM,
+        K.REWARD,
+    ]
     table = pd.DataFrame(rows, columns=columns)
     table[K.FRAME_INDEX] = table[K.FRAME_INDEX].astype(np.int32)
     for c in columns[2:]:
@@ -128,7 +146,9 @@ def prepare_output(out: Path, config: CollectConfig, resume: bool, overwrite: bo
     existing = out.is_dir() and any(out.iterdir())
     if existing and overwrite:
         if not info_path.is_file():
-            raise GazedriveError(f"{out}: not a gazedrive dataset; refusing to delete it with --overwrite")
+            raise GazedriveError(
+                f"{out}: not a gazedrive dataset; refusing to delete it with --overwrite"
+            )
         shutil.rmtree(out)
         existing = False
     if existing and not resume:

@@ -8,11 +8,11 @@ import os
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 
-import gymnasium as gym  # noqa: E402
-import numpy as np  # noqa: E402
+import gymnasium as gym
+import numpy as np
 
-from gazedrive.sim.base import CarState, StepResult  # noqa: E402
-from gazedrive.sim.camera import HUD_FRACTION, TopDownCamera, zoom_at  # noqa: E402
+from gazedrive.sim.base import CarState, StepResult
+from gazedrive.sim.camera import HUD_FRACTION, TopDownCamera, zoom_at
 
 ENV_ID = "CarRacing-v3"
 FPS = 50.0
@@ -93,7 +93,10 @@ class CarRacingSimulator:
         hull = self._u.car.hull
         vx, vy = hull.linearVelocity
         return CarState(
-            float(hull.position[0]), float(hull.position[1]), float(hull.angle), float(np.hypot(vx, vy))
+            float(hull.position[0]),
+            float(hull.position[1]),
+            float(hull.angle),
+            float(np.hypot(vx, vy)),
         )
 
     def track(self) -> np.ndarray:

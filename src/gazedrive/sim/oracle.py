@@ -22,17 +22,17 @@ from gazedrive.sim.base import CarState
 @dataclass(frozen=True)
 class OracleParams:
     lookahead: float = 10.0  # world units at standstill
-    lookahead_per_speed: float = 0.2  # extra look-ahead units per unit/s of speed
+    lookahead_per_speed: float = 0.15  # extra look-ahead units per unit/s of speed
     steer_gain: float = 2.0  # steering command per radian of heading error
-    lateral_accel: float = 80.0  # units/s² allowed in bends
-    brake_decel: float = 20.0  # units/s² assumed when planning to slow down
+    lateral_accel: float = 160.0  # units/s² allowed in bends
+    brake_decel: float = 25.0  # units/s² assumed when planning to slow down
     max_speed: float = 100.0
     min_speed: float = 20.0
-    horizon: float = 60.0  # units of road ahead checked for speed limits
+    horizon: float = 80.0  # units of road ahead checked for speed limits
     gas_gain: float = 0.2
     brake_gain: float = 0.1
     max_gas: float = 1.0
-    max_brake: float = 0.4
+    max_brake: float = 0.5
     gas_steer_cut: float = 0.8  # gas is scaled by (1 - cut·|steer|)
 
     def __post_init__(self) -> None:
@@ -73,7 +73,9 @@ class PurePursuitOracle:
         # A 5-point circular moving average: single-point kinks are polygon noise, not bends.
         padded = np.concatenate([curvature[-2:], curvature, curvature[:2]])
         curvature = np.convolve(padded, np.ones(5) / 5, mode="valid")
-        return np.clip(np.sqrt(p.lateral_accel / np.maximum(curvature, 1e-9)), p.min_speed, p.max_speed)
+        return np.clip(
+            np.sqrt(p.lateral_accel / np.maximum(curvature, 1e-9)), p.min_speed, p.max_speed
+        )
 
     def _nearest(self, position: np.ndarray) -> int:
         # Search a window around the last index so a track that loops close to itself
@@ -114,6 +116,9 @@ class PurePursuitOracle:
             gas_cap = p.max_gas * (1.0 - p.gas_steer_cut * abs(steer))
             gas, brake = float(np.clip(p.gas_gain * (v_target - car.speed), 0.0, gas_cap)), 0.0
         else:
-            gas, brake = 0.0, float(np.clip(p.brake_gain * (car.speed - v_target), 0.0, p.max_brake))
+            gas, brake = (
+                0.0,
+                float(np.clip(p.brake_gain * (car.speed - v_target), 0.0, p.max_brake)),
+            )
         action = np.array([steer, gas, brake], dtype=np.float32)
         return OracleDecision(action, target.copy(), nearest, v_target)

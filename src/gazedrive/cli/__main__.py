@@ -1,0 +1,5 @@
+import sys
+
+from gazedrive.cli import main
+
+sys.exit(main())
