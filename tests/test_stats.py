@@ -1,0 +1,39 @@
+"""Bootstrap intervals and paired differences."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gazedrive.eval.stats import bootstrap_ci, paired_difference
+
+
+def test_interval_contains_the_mean_and_shrinks_with_n():
+    rng = np.random.default_rng(0)
+    small = bootstrap_ci(rng.normal(1.0, 1.0, 5))
+    large = bootstrap_ci(rng.normal(1.0, 1.0, 500))
+    assert small.low <= small.mean <= small.high
+    assert (large.high - large.low) < (small.high - small.low)
+    assert large.low < 1.0 < large.high
+    # The percentile bootstrap of a mean is close to mean ± 1.96 s/√n for large n.
+    assert large.high - large.low == pytest.approx(2 * 1.96 / np.sqrt(500), rel=0.15)
+
+
+def test_single_value_and_bad_input():
+    one = bootstrap_ci([0.25])
+    assert (one.mean, one.low, one.high) == (0.25, 0.25, 0.25)
+    with pytest.raises(ValueError, match="at least one"):
+        bootstrap_ci([])
+    with pytest.raises(ValueError, match="NaN"):
+        bootstrap_ci([1.0, np.nan])
+
+
+def test_paired_difference_removes_shared_variation():
+    seeds_effect = np.array([0.0, 5.0, -3.0, 2.0, 8.0])
+    a, b = seeds_effect + 1.0, seeds_effect + 1.2
+    diff = paired_difference(a, b)
+    assert diff.mean == pytest.approx(-0.2)
+    assert diff.high - diff.low == pytest.approx(0.0, abs=1e-12)
+    assert bootstrap_ci(a).high - bootstrap_ci(a).low > 1.0
+    with pytest.raises(ValueError, match="same shape"):
+        paired_difference([1.0], [1.0, 2.0])
