@@ -2,6 +2,8 @@
 
     python benchmarks/collect.py [--episodes 6] [--steps 400]
 
+It also records the same episodes with the hood camera (1 worker) beside top-down.
+
 Both runs record the same episodes through `gazedrive.sim.collect.collect` (simulator,
 oracle, compression and atomic writes included), so the ratio is the parallel speed-up a
 user gets from `--workers 2`.
@@ -42,6 +44,13 @@ def main() -> None:
     two = frames_per_second(config, 2)
     print(f"2 workers: {two:7.1f} frames/s")
     print(f"ratio 2/1: {two / one:.2f}x")
+    hood = frames_per_second(
+        CollectConfig(episodes=args.episodes, max_steps=args.steps, camera="hood"), 1
+    )
+    print(
+        f"hood camera, 1 worker: {hood:7.1f} frames/s ({hood / one:.2f}x the top-down rate; "
+        f"cost per frame {one / hood:.2f}x)"
+    )
 
 
 if __name__ == "__main__":

@@ -189,3 +189,34 @@ def test_killed_collection_keeps_whole_episodes_and_resumes(tmp_path):
     reader = DatasetReader(out)
     assert reader.episode_indices() == list(range(6))
     assert not list(Path(out).rglob(".tmp-*"))
+
+
+def test_hood_camera_collection(tmp_path):
+    out = tmp_path / "hood"
+    assert (
+        main(
+            [
+                "collect",
+                "--episodes",
+                "1",
+                "--max-steps",
+                "30",
+                "--camera",
+                "hood",
+                "--frame-size",
+                "64",
+                "--out",
+                str(out),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
+    reader = DatasetReader(out)
+    frames = reader.load_frames(0)
+    assert frames.shape == (30, 64, 64, 3)
+    assert reader.info["hud_rows"] == 0 and reader.info["camera_params"]["kind"] == "hood"
+    # Sky at the top, road at the bottom centre of a first-person view.
+    assert frames[:, 0, :, 2].mean() > frames[:, 0, :, 0].mean() + 40
+    bottom = frames[:, -4:, 28:36].reshape(-1, 3).astype(int)
+    assert np.all(np.abs(bottom[:, 0] - bottom[:, 1]) < 15)

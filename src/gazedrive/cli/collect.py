@@ -42,6 +42,19 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="std of a correlated steering perturbation the car executes; labels stay the "
         "oracle's clean action, so the data shows recoveries (default 0)",
     )
+    p.add_argument(
+        "--camera",
+        choices=("top", "hood"),
+        default="top",
+        help="top: CarRacing's top-down chase view (default); hood: a first-person road view "
+        "drawn from the same world (no HUD)",
+    )
+    p.add_argument(
+        "--frame-size",
+        type=positive_int,
+        default=96,
+        help="frame width and height in pixels, hood camera only (default 96)",
+    )
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--resume", action="store_true", help="continue an interrupted collection")
     mode.add_argument("--overwrite", action="store_true", help="replace an existing dataset")
@@ -54,7 +67,12 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         config = CollectConfig(
-            episodes=args.episodes, seed=args.seed, max_steps=args.max_steps, noise=args.noise
+            episodes=args.episodes,
+            seed=args.seed,
+            max_steps=args.max_steps,
+            noise=args.noise,
+            camera=args.camera,
+            frame_size=args.frame_size,
         )
     except ValueError as exc:
         raise GazedriveError(str(exc)) from exc

@@ -17,7 +17,9 @@ from gazedrive import constants as K
 from gazedrive.config import StageConfig
 from gazedrive.data.store import DatasetWriter, Episode, episode_name, rebuild_index, write_episode
 from gazedrive.errors import GazedriveError
+from gazedrive.sim.camera import TopDownCamera
 from gazedrive.sim.env import ENV_ID, FPS, CarRacingSimulator
+from gazedrive.sim.hood import HoodCamera, HoodRenderer
 from gazedrive.sim.oracle import OracleParams, PurePursuitOracle
 
 
@@ -28,7 +30,8 @@ class CollectConfig(StageConfig):
     max_steps: int = 1000
     noise: float = 0.0  # std of the steering perturbation executed (labels stay clean)
     noise_correlation: float = 0.9  # AR(1) coefficient per step: perturbations last ~10 steps
-    camera: str = "top"
+    camera: str = "top"  # "top": CarRacing's chase view; "hood": first-person (sim/hood.py)
+    frame_size: int = 96  # hood frames only: any square size (227 like Deepdrive)
     oracle: dict = field(default_factory=lambda: asdict(OracleParams()))
 
     def __post_init__(self) -> None:
@@ -40,20 +43,41 @@ class CollectConfig(StageConfig):
             raise ValueError(f"noise must be a number ≥ 0, got {self.noise}")
         if not 0 <= self.noise_correlation < 1:
             raise ValueError(f"noise_correlation must be in [0, 1), got {self.noise_correlation}")
-        if self.camera != "top":
-            raise ValueError(f"camera must be 'top', got {self.camera!r}")
+        if self.camera not in CAMERAS:
+            raise ValueError(f"camera must be one of {', '.join(CAMERAS)}, got {self.camera!r}")
+        if self.camera == "top" and self.frame_size != 96:
+            raise ValueError(
+                "the top-down camera renders 96×96 only; use --camera hood for other sizes"
+            )
+        if not 16 <= self.frame_size <= 1024:
+            raise ValueError(f"frame_size must be between 16 and 1024, got {self.frame_size}")
         OracleParams(**self.oracle)
 
     def track_seed(self, episode: int) -> int:
         return self.seed * 10_000 + episode
 
 
+CAMERAS = ("top", "hood")
+
+
+def make_camera(camera: str, frame_size: int = 96) -> TopDownCamera | HoodCamera:
+    return HoodCamera(frame_size, frame_size) if camera == "hood" else TopDownCamera()
+
+
+def camera_params(camera: str, frame_size: int = 96) -> dict:
+    """What the later stages need to rebuild the camera (stored in info.json)."""
+    return {"kind": camera, **asdict(make_camera(camera, frame_size))}
+
+
 def record_episode(config: CollectConfig, episode: int) -> Episode:
     """Drive one track with the oracle and return everything the recorder keeps."""
     seed = config.track_seed(episode)
     sim = CarRacingSimulator(max_steps=config.max_steps)
+    hood = HoodRenderer(make_camera("hood", config.frame_size)) if config.camera == "hood" else None
     try:
         frame = sim.reset(seed)
+        if hood is not None:  # the hood view is drawn from the live world after each step
+            frame = hood.render(sim.env.unwrapped)
         track = sim.track()
         oracle = PurePursuitOracle(track, OracleParams(**config.oracle))
         rng = np.random.default_rng([config.seed, episode, 1])
@@ -85,7 +109,7 @@ def record_episode(config: CollectConfig, episode: int) -> Episode:
             result = sim.step(executed)
             total += result.reward
             rows[-1] = (*rows[-1], result.reward)
-            frame = result.frame
+            frame = result.frame if hood is None else hood.render(sim.env.unwrapped)
             if result.terminated or result.truncated:
                 lap_finished = result.lap_finished
                 break
@@ -115,6 +139,7 @@ def record_episode(config: CollectConfig, episode: int) -> Episode:
         "track_tiles": len(track),
         "lap_fraction": tiles / len(track),
         "camera": config.camera,
+        "hud_rows": make_camera(config.camera, config.frame_size).hud_rows,
         "fps": FPS,
         # A real session's operator presses a key as the drive starts and ends; both the
         # simulator log and the gaze recorder log it, which is what the sync stage aligns.
@@ -190,8 +215,11 @@ def dataset_info(config: CollectConfig) -> dict:
     return {
         "env_id": ENV_ID,
         "fps": FPS,
-        "frame_shape": [96, 96, 3],
+        "frame_shape": [config.frame_size, config.frame_size, 3],
         "camera": config.camera,
+        "camera_params": camera_params(config.camera, config.frame_size),
+        # Bottom rows that show the action (CarRacing's HUD) and must be masked for learning.
+        "hud_rows": make_camera(config.camera, config.frame_size).hud_rows,
         "timestamp_clock": "simulator seconds since the first frame",
         "collect": config.to_dict(),
     }

@@ -30,15 +30,16 @@ def hud_rows(height: int) -> int:
     return round(height * HUD_FRACTION)
 
 
-def mask_hud(frames: np.ndarray) -> np.ndarray:
+def mask_hud(frames: np.ndarray, rows: int | None = None) -> np.ndarray:
     """Zero the HUD rows (speed, steering and wheel indicators show the action itself).
 
-    Works on one frame (H, W, C) or a batch (..., H, W, C); returns a copy.
+    Works on one frame (H, W, C) or a batch (..., H, W, C); returns a copy. ``rows`` is the
+    dataset's ``hud_rows`` (0 for hood frames, which have no HUD); by default CarRacing's.
     """
     if frames.ndim < 3:
         raise ValueError(f"expected frames shaped (..., H, W, C), got {frames.shape}")
     out = np.array(frames, copy=True)
-    rows = hud_rows(frames.shape[-3])
+    rows = hud_rows(frames.shape[-3]) if rows is None else rows
     if rows:
         out[..., -rows:, :, :] = 0
     return out

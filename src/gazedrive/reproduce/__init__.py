@@ -1,0 +1,1 @@
+"""`gazedrive reproduce`: the whole paper pipeline, stage by stage, resumable."""

@@ -1,0 +1,256 @@
+"""Draw hood-camera frames of the CarRacing world on the CPU.
+
+The world is CarRacing's own: ``env.unwrapped.road_poly`` (road tiles and red/white kerbs,
+quads on the ground), the grass squares CarRacing's ``_render_road`` draws (a lattice of
+``GRASS_DIM`` squares in ``grass_color`` on a ``bg_color`` field), and a sky above the
+horizon. Everything lies on one plane, so the projection of the plane is one-to-one and two
+polygons overlap in the frame exactly where they overlap on the ground: drawing in CarRacing's
+own layer order (field, grass, then ``road_poly`` in list order) gives the same layering as
+the top-down view, which sorting by depth would not where kerbs and tiles overlap in bends.
+
+Per frame, all polygon vertices go to camera coordinates in one numpy pass; polygons wholly
+behind the near plane, beyond the draw distance or outside a side/bottom plane of the view are
+culled. Polygons within a guard band around the frame are drawn as they are; the few that
+reach behind the near plane or far outside the frame (the ones around the car) are clipped
+against the near, side and bottom planes first, which keeps a tile under the car correct and
+the rasteriser's work bounded. PIL's ImageDraw fills the polygons on an image
+``supersample`` times the frame size, and the frame is the mean of each s × s block
+(antialiasing). PIL rather than pygame.draw: pygame rounds vertices to whole pixels and
+overhangs slanted edges by up to a pixel; PIL's edges land within about a third of a
+(sub-)pixel of the exact ones, at about 2 µs per polygon.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from gymnasium.envs.box2d.car_racing import GRASS_DIM
+from PIL import Image, ImageDraw
+
+if TYPE_CHECKING:
+    from gazedrive.sim.hood import HoodCamera
+
+SKY_TOP = np.array([92.0, 140.0, 212.0])  # zenith-ish blue at the frame's top row
+SKY_HORIZON = np.array([200.0, 218.0, 236.0])  # pale haze where the sky meets the ground
+GUARD = 0.5  # fraction of the half-frame a polygon may overhang before it is clipped
+
+
+def grass_squares() -> np.ndarray:
+    """The grass patches of CarRacing's ``_render_road``: (400, 4, 2) world quads."""
+    cells = np.arange(-20, 20, 2, dtype=np.float64) * GRASS_DIM
+    gx, gy = np.meshgrid(cells, cells, indexing="ij")
+    corner = np.stack([gx.ravel(), gy.ravel()], -1)[:, None, :]
+    unit = np.array([[1.0, 0.0], [0.0, 0.0], [0.0, 1.0], [1.0, 1.0]]) * GRASS_DIM
+    return corner + unit[None]
+
+
+_GRASS = grass_squares()  # covers CarRacing's playfield, [-PLAYFIELD, PLAYFIELD]²
+
+
+def _color(value: Any) -> tuple[int, int, int]:
+    # CarRacing draws with int(c) per channel (truncation); do the same.
+    rgb = np.clip(np.asarray(value, dtype=np.float64).reshape(-1)[:3], 0, 255)
+    return int(rgb[0]), int(rgb[1]), int(rgb[2])
+
+
+def _clip(poly: list[tuple[float, float, float]], planes: list[tuple[float, ...]]) -> list:
+    """Sutherland–Hodgman: clip a convex polygon (camera coordinates) to a·v ≥ d planes."""
+    for a, b, c, d in planes:
+        if not poly:
+            break
+        out = []
+        prev = poly[-1]
+        prev_in = a * prev[0] + b * prev[1] + c * prev[2] - d
+        for cur in poly:
+            cur_in = a * cur[0] + b * cur[1] + c * cur[2] - d
+            if (cur_in >= 0) != (prev_in >= 0):
+                t = prev_in / (prev_in - cur_in)
+                out.append(tuple(p + t * (q - p) for p, q in zip(prev, cur, strict=True)))
+            if cur_in >= 0:
+                out.append(cur)
+            prev, prev_in = cur, cur_in
+        poly = out
+    return poly
+
+
+class HoodRenderer:
+    """Renders uint8 (H, W, 3) hood frames for a :class:`~gazedrive.sim.hood.HoodCamera`.
+
+    Cheap to call every step: the world's polygons are converted to arrays once per track
+    (cached on the ``road_poly`` list and colours) and the sky/ground background once per
+    ground colour.
+    """
+
+    def __init__(self, camera: HoodCamera, supersample: int = 4) -> None:
+        if supersample < 1:
+            raise ValueError(f"supersample must be ≥ 1, got {supersample}")
+        self.camera = camera
+        self.supersample = int(supersample)
+        s = self.supersample
+        self._image = Image.new("RGB", (camera.width * s, camera.height * s))
+        self._draw = ImageDraw.Draw(self._image)
+        self._backgrounds: dict[tuple[int, int, int], Image.Image] = {}
+        self._world_key: tuple | None = None
+        self._world_ref: list | None = None
+        self._quads = np.zeros((0, 4, 2))
+        self._colors: list = []
+        self._raw_colors = np.zeros((0, 3))
+        k_side = (camera.width / 2) / camera.focal_px * (1 + GUARD)
+        k_bottom = (camera.height / 2) / camera.focal_px * (1 + GUARD)
+        self._k_side, self._k_bottom = k_side, k_bottom
+        self._planes = [
+            (0.0, 0.0, 1.0, camera.near),  # z ≥ near
+            (-1.0, 0.0, k_side, 0.0),  # x ≤ k z (right edge + guard)
+            (1.0, 0.0, k_side, 0.0),  # x ≥ −k z (left edge + guard)
+            (0.0, -1.0, k_bottom, 0.0),  # y ≤ k z (bottom edge + guard)
+        ]
+
+    # ----- entry points -----------------------------------------------------------------
+    def render(
+        self,
+        source: Any,
+        bg_color: Any = None,
+        grass_color: Any = None,
+        car_xy: Any = None,
+        heading: float | None = None,
+    ) -> np.ndarray:
+        """``render(env)`` reads the world and the car pose from a CarRacing env (wrapped or
+        unwrapped; pass ``car_xy`` / ``heading`` to override the pose), and
+        ``render(road_poly, bg_color, grass_color, car_xy, heading)`` draws a given world."""
+        env = getattr(source, "unwrapped", source)
+        if hasattr(env, "road_poly"):
+            if getattr(env, "car", None) is None:
+                raise ValueError("the CarRacing env has no car yet: call env.reset() first")
+            hull = env.car.hull
+            xy = car_xy if car_xy is not None else (hull.position[0], hull.position[1])
+            h = heading if heading is not None else hull.angle
+            return self.render_world(env.road_poly, env.bg_color, env.grass_color, xy, h)
+        if bg_color is None or grass_color is None or car_xy is None or heading is None:
+            raise ValueError(
+                "render(road_poly, bg_color, grass_color, car_xy, heading) needs all five "
+                "arguments when it is not given a CarRacing env"
+            )
+        return self.render_world(source, bg_color, grass_color, car_xy, heading)
+
+    def render_world(
+        self, road_poly: list, bg_color: Any, grass_color: Any, car_xy: Any, heading: float
+    ) -> np.ndarray:
+        """Draw the world ``road_poly`` (list of (4 world points, colour)) seen from the pose."""
+        cam = self.camera
+        self._load_world(road_poly, grass_color)
+        self._image.paste(self._background(_color(bg_color)))
+        if len(self._quads):
+            self._draw_polygons(cam.to_camera(self._quads, car_xy, float(heading)))
+        return self._downsample()
+
+    def _downsample(self) -> np.ndarray:
+        """Mean of each s × s block, rounded: exact integer arithmetic, so deterministic."""
+        cam, s = self.camera, self.supersample
+        w, h = cam.width, cam.height
+        pixels = np.asarray(self._image)  # (H·s, W·s, 3) uint8, read-only
+        if s == 1:
+            return pixels.copy()
+        # Slice-and-add beats ndarray.sum over two strided axes by about 10× here.
+        rows = pixels.reshape(h, s, w * s * 3)
+        acc = rows[:, 0].astype(np.uint16)
+        for k in range(1, s):
+            acc += rows[:, k]
+        cols = acc.reshape(h, w, s, 3)
+        total = cols[:, :, 0].copy()
+        for k in range(1, s):
+            total += cols[:, :, k]
+        return ((total + (s * s) // 2) // (s * s)).astype(np.uint8)
+
+    # ----- internals --------------------------------------------------------------------
+    def _load_world(self, road_poly: list, grass_color: Any) -> None:
+        key = (len(road_poly), _color(grass_color))
+        if road_poly is not self._world_ref or key != self._world_key:
+            quads = [_GRASS]
+            if len(road_poly):
+                verts = np.asarray([np.asarray(v, dtype=np.float64) for v, _ in road_poly])
+                if verts.ndim != 3 or verts.shape[1:] != (4, 2):
+                    raise ValueError(
+                        "road_poly must hold quads: (4 world points, colour) per entry; "
+                        f"got vertices shaped {verts.shape[1:]}"
+                    )
+                quads.append(verts)
+            self._quads = np.concatenate(quads, 0)
+            self._colors = [_color(grass_color)] * len(_GRASS) + [None] * len(road_poly)
+            self._raw_colors = np.full((len(road_poly), 3), np.nan)
+            self._world_ref, self._world_key = road_poly, key
+        if len(road_poly):
+            # CarRacing repaints a tile in place (tile.color[:] = road_color) when the car
+            # first drives over it, so the colours are re-read every frame (~0.1 ms).
+            raw = np.asarray([c for _, c in road_poly], dtype=np.float64).reshape(-1, 3)
+            changed = np.flatnonzero((raw != self._raw_colors).any(1))
+            if len(changed):
+                base = len(_GRASS)
+                for i in changed.tolist():
+                    self._colors[base + i] = _color(raw[i])
+                self._raw_colors = raw
+
+    def _background(self, bg: tuple[int, int, int]) -> Image.Image:
+        image_bg = self._backgrounds.get(bg)
+        if image_bg is not None:
+            return image_bg
+        cam, s = self.camera, self.supersample
+        rows = (np.arange(cam.height * s) + 0.5) / s  # row centres in frame pixels
+        horizon = cam.horizon_row
+        lift = np.clip(1.0 - rows / max(horizon, 1e-9), 0.0, 1.0)[:, None]  # 1 at top
+        sky = SKY_HORIZON + (SKY_TOP - SKY_HORIZON) * lift
+        column = np.where((rows > horizon)[:, None], np.asarray(bg, dtype=np.float64), sky)
+        image = np.broadcast_to(column[:, None], (cam.height * s, cam.width * s, 3))
+        image_bg = Image.fromarray(np.ascontiguousarray(image.astype(np.uint8)))
+        if len(self._backgrounds) > 16:  # domain-randomised colours: keep the cache small
+            self._backgrounds.clear()
+        self._backgrounds[bg] = image_bg
+        return image_bg
+
+    def _draw_polygons(self, cam_xyz: np.ndarray) -> None:
+        cam, s = self.camera, self.supersample
+        x, y, z = cam_xyz[..., 0], cam_xyz[..., 1], cam_xyz[..., 2]
+        ks, kb = self._k_side * z, self._k_bottom * z
+        culled = (
+            (z < cam.near).all(1)
+            | (x > ks).all(1)
+            | (x < -ks).all(1)
+            | (y > kb).all(1)
+            | (z.min(1) > cam.far)
+        )
+        inside = ((z >= cam.near) & (np.abs(x) <= ks) & (y <= kb)).all(1)
+        keep = np.flatnonzero(~culled)
+        if not len(keep):
+            return
+        f = cam.focal_px
+        cx, cy = cam.center
+        zk = np.maximum(z[keep], cam.near)
+        pix = np.stack([(cx + f * x[keep] / zk) * s, (cy + f * y[keep] / zk) * s], -1)
+        pix_list = pix.tolist()
+        inside_k = inside[keep].tolist()
+        xyz_list = cam_xyz[keep].tolist()
+        colors = self._colors
+        draw = self._draw.polygon
+        for j, i in enumerate(keep.tolist()):
+            if inside_k[j]:
+                draw([tuple(p) for p in pix_list[j]], fill=colors[i])
+                continue
+            clipped = _clip([tuple(v) for v in xyz_list[j]], self._planes)
+            if len(clipped) >= 3:
+                pts = [((cx + f * px / pz) * s, (cy + f * py / pz) * s) for px, py, pz in clipped]
+                draw(pts, fill=colors[i])
+
+
+_RENDERERS: dict[Any, HoodRenderer] = {}
+
+
+def render_hood(env_unwrapped: Any, camera: HoodCamera | None = None) -> np.ndarray:
+    """One hood frame of a CarRacing env at its car's current pose (renderer cached per camera)."""
+    if camera is None:
+        from gazedrive.sim.hood import HoodCamera
+
+        camera = HoodCamera()
+    renderer = _RENDERERS.get(camera)
+    if renderer is None:
+        renderer = _RENDERERS.setdefault(camera, HoodRenderer(camera))
+    return renderer.render(env_unwrapped)
