@@ -1,0 +1,200 @@
+"""``gazedrive gaze``: put a raw gaze stream beside each episode (synthetic, OGAMA, Tobii)."""
+
+from __future__ import annotations
+
+import argparse
+
+from gazedrive.errors import GazedriveError
+
+EPILOG = """\
+examples:
+  gazedrive gaze synth runs/demo                      # no eye tracker: model a driver's gaze
+  gazedrive gaze import-ogama session.txt --episodes runs/demo --frame-rect 576,156,768,768
+  gazedrive gaze import-ogama project.db --episodes runs/demo --frame-rect 576,156,768,768 \\
+      --subject P01 --marker-key start=F5 --marker-key end=F6 --map 1=0 --map 2=1
+  gazedrive gaze record-tobii runs/demo --episode 3   # watch episode 3 full screen, record gaze
+
+Every source writes runs/demo/gaze/ep_XXXXXX.parquet: samples on the tracker's own clock plus
+the sync markers logged on it. Then run `gazedrive sync runs/demo`.
+"""
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "gaze",
+        help="write raw gaze streams: synthetic model, OGAMA import, Tobii Pro recording",
+        description="Put a raw gaze stream (tracker clock, frame pixels, sync markers) beside "
+        "each episode of a dataset.",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    verbs = p.add_subparsers(dest="gaze_verb", metavar="SOURCE", required=True)
+
+    s = verbs.add_parser(
+        "synth",
+        help="model the gaze of a person watching each recorded drive",
+        description="Synthetic driver gaze from the recorded pose and track: guiding fixations "
+        "1-2 s ahead on the path (tangent point on bends), near-road glances, look-aheads, "
+        "saccades, blinks, 0.4 deg tracker error, 60 Hz on its own clock. Parameters and their "
+        "sources: gazedrive.gaze.synthetic.",
+    )
+    s.add_argument("dataset", help="dataset folder written by `gazedrive collect`")
+    s.add_argument("--seed", type=int, default=0, help="seed of the model (default 0)")
+    s.add_argument(
+        "--px-per-degree",
+        type=float,
+        default=5.1,
+        help="frame pixels per degree of visual angle (default 5.1: a 96-px frame "
+        "shown 768 px wide on a 53-cm 1920-px screen at 65 cm)",
+    )
+    s.add_argument("--rate", type=float, default=60.0, help="sampling rate in Hz (default 60)")
+    s.add_argument("--episodes", type=_int_list, help="only these episodes, e.g. 0,1,4")
+    s.add_argument("--overwrite", action="store_true", help="replace existing gaze streams")
+    s.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    s.set_defaults(func=run_synth)
+
+    o = verbs.add_parser(
+        "import-ogama",
+        help="import an OGAMA text export or project database",
+        description="Import raw gaze recorded with OGAMA. One trial (subject + TrialSequence) "
+        "becomes one episode's stream; its key presses are the sync markers.",
+    )
+    o.add_argument(
+        "source", metavar="FILE_OR_DB", help="OGAMA text export (.txt) or project database (.db)"
+    )
+    o.add_argument(
+        "--episodes", required=True, metavar="DIR", help="dataset folder to attach the gaze to"
+    )
+    o.add_argument(
+        "--frame-rect",
+        required=True,
+        type=_rect,
+        metavar="LEFT,TOP,WIDTH,HEIGHT",
+        help="where the frame was on the screen, in screen pixels",
+    )
+    o.add_argument("--subject", default="", help="subject to import (needed if there are several)")
+    o.add_argument(
+        "--marker-key",
+        action="append",
+        type=_pair,
+        metavar="NAME=KEY",
+        default=None,
+        help="key whose press is sync marker NAME (default start=F5 and end=F6)",
+    )
+    o.add_argument(
+        "--map",
+        action="append",
+        type=_pair,
+        metavar="TRIAL=EPISODE",
+        default=None,
+        help="TrialSequence TRIAL is episode EPISODE (default: trials in order onto "
+        "the dataset's episodes in order)",
+    )
+    o.add_argument(
+        "--event-time",
+        choices=("trial", "absolute"),
+        default="trial",
+        help="EventTime is relative to the trial start (OGAMA's convention, default) or absolute",
+    )
+    o.add_argument("--overwrite", action="store_true", help="replace existing gaze streams")
+    o.set_defaults(func=run_import)
+
+    t = verbs.add_parser(
+        "record-tobii",
+        help="record a Tobii Pro tracker while a recorded episode plays full screen",
+        description="Play EPISODE full screen at the simulator's frame rate while recording gaze "
+        "with the Tobii Pro SDK (pip install 'gazedrive[tobii]'; Python 3.10). Markers 'start' "
+        "and 'end' are logged when the first and last frames appear. Esc stops early (then only "
+        "'start' is logged). Not yet run with a physical tracker.",
+    )
+    t.add_argument("dataset", help="dataset folder")
+    t.add_argument("--episode", required=True, type=int, help="episode to show")
+    t.add_argument(
+        "--serial", default="", help="serial number of the tracker (default: the first found)"
+    )
+    t.add_argument("--overwrite", action="store_true", help="replace an existing gaze stream")
+    t.set_defaults(func=run_tobii)
+
+
+def _int_list(text: str) -> list[int]:
+    try:
+        return [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected whole numbers like 0,1,4, got {text!r}"
+        ) from None
+
+
+def _rect(text: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 4 or values[2] <= 0 or values[3] <= 0:
+        raise argparse.ArgumentTypeError(f"expected LEFT,TOP,WIDTH,HEIGHT in pixels, got {text!r}")
+    return values
+
+
+def _pair(text: str) -> tuple[str, str]:
+    name, sep, value = text.partition("=")
+    if not sep or not name.strip() or not value.strip():
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
+    return name.strip(), value.strip()
+
+
+def run_synth(args: argparse.Namespace) -> int:
+    from gazedrive.gaze.synthetic import SynthGazeConfig, synth_dataset
+
+    try:
+        config = SynthGazeConfig(
+            seed=args.seed, px_per_degree=args.px_per_degree, rate_hz=args.rate
+        )
+    except ValueError as exc:
+        raise GazedriveError(str(exc)) from exc
+    written = synth_dataset(
+        args.dataset, config, args.episodes, overwrite=args.overwrite, progress=not args.no_progress
+    )
+    print(
+        f"{args.dataset}: wrote {len(written)} synthetic gaze streams (config {config.config_hash()})"
+    )
+    return 0
+
+
+def run_import(args: argparse.Namespace) -> int:
+    from gazedrive.gaze.ogama import OgamaImportConfig, import_ogama
+
+    try:
+        episode_map = {int(k): int(v) for k, v in (args.map or [])}
+    except ValueError:
+        raise GazedriveError("--map takes whole numbers: TRIAL=EPISODE, e.g. --map 1=0") from None
+    try:
+        config = OgamaImportConfig(
+            frame_rect=args.frame_rect,
+            subject=args.subject,
+            episode_map=episode_map,
+            event_time=args.event_time,
+            **({"marker_keys": dict(args.marker_key)} if args.marker_key else {}),
+        )
+    except ValueError as exc:
+        raise GazedriveError(str(exc)) from exc
+    written = import_ogama(args.source, args.episodes, config, overwrite=args.overwrite)
+    for episode, path in sorted(written.items()):
+        print(f"episode {episode}: {path}")
+    return 0
+
+
+def run_tobii(args: argparse.Namespace) -> int:
+    from gazedrive.gaze.mouse import open_window
+    from gazedrive.gaze.tobii import find_tracker, load_sdk, record_tobii
+
+    sdk = load_sdk()
+    tracker = find_tracker(sdk, args.serial)
+    screen = open_window((0, 0), fullscreen=True)
+    try:
+        path = record_tobii(args.dataset, args.episode, tracker, screen, overwrite=args.overwrite)
+    finally:
+        import pygame
+
+        pygame.display.quit()
+    print(f"episode {args.episode}: {path}")
+    return 0

@@ -1,0 +1,268 @@
+"""A person drives CarRacing with the arrow keys; the mouse over the window stands in for gaze.
+
+SALICON (Jiang et al. 2015) collected attention with mouse movements instead of an eye
+tracker; here the driver keeps the pointer where they look while steering with the keyboard.
+The drive is written as a normal episode (same per-frame columns as ``collect``), with one
+difference that matters for training: the label columns ``steer``/``gas``/``brake`` (and the
+``exec_*`` columns) hold the *human's* action, the one the car executed. The oracle's action
+for the same state is kept as ``oracle_steer``/``oracle_gas``/``oracle_brake`` for reference.
+
+Keys as in Gymnasium's CarRacing demo: ←/→ steer −1/+1, ↑ gas 1, ↓ brake 0.8; Esc or closing
+the window ends the drive (what was driven is kept). The mouse is sampled on the host's
+``time.perf_counter`` clock: once per displayed frame at the pointer's last position, plus
+once per motion event; the pointer outside the window, or not yet moved, is invalid. Markers
+"start" and "end" are logged when the first and the last frame appear (the episode's
+``sync_markers`` hold the sim times of the same frames), and samples are re-timed between
+the frames' display times (see ``_stream``) so a frame rate that dips below 50 fps does not
+bend the clock.
+
+The loop takes its events from a callable (``pygame.event.get`` by default), so tests drive
+it headless with ``SDL_VIDEODRIVER=dummy`` by posting real pygame events.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from gazedrive import constants as K
+from gazedrive.data.store import Episode
+from gazedrive.errors import GazedriveError
+from gazedrive.gaze.stream import GazeStream
+from gazedrive.sim.oracle import PurePursuitOracle
+
+ORACLE_COLUMNS = ("oracle_steer", "oracle_gas", "oracle_brake")
+BRAKE = 0.8
+
+
+def open_window(size: tuple[int, int], fullscreen: bool = False, headless: bool = False):
+    """A pygame window a person can see (gazedrive.sim.env defaults SDL to the dummy driver)."""
+    if not headless and os.environ.get("SDL_VIDEODRIVER") == "dummy":
+        del os.environ["SDL_VIDEODRIVER"]
+    import pygame
+
+    try:
+        pygame.display.init()
+        driver = pygame.display.get_driver()
+        if not headless and driver in ("dummy", "offscreen"):
+            raise pygame.error(f"SDL found only the {driver!r} video driver")
+        pygame.display.set_caption("gazedrive: arrows drive, mouse shows where you look, Esc stops")
+        return pygame.display.set_mode(size, pygame.FULLSCREEN if fullscreen else 0)
+    except pygame.error as exc:
+        pygame.display.quit()
+        raise GazedriveError(
+            f"cannot open a window to drive in ({exc}); this needs a display"
+        ) from exc
+
+
+@dataclass
+class KeyboardMouse:
+    """Driving keys and pointer position, updated from pygame events."""
+
+    scale: float  # window pixels per frame pixel
+    left: bool = False
+    right: bool = False
+    gas: bool = False
+    brake: bool = False
+    pointer: tuple[float, float] | None = None  # frame pixels; None when outside / unknown
+    quit: bool = False
+
+    def __post_init__(self) -> None:
+        self.samples: list[tuple[float, float, float, bool]] = []
+
+    def handle(self, events: list, now: float) -> None:
+        import pygame
+
+        keys = {
+            pygame.K_LEFT: "left",
+            pygame.K_RIGHT: "right",
+            pygame.K_UP: "gas",
+            pygame.K_DOWN: "brake",
+        }
+        for e in events:
+            if e.type == pygame.QUIT or (e.type == pygame.KEYDOWN and e.key == pygame.K_ESCAPE):
+                self.quit = True
+            elif e.type in (pygame.KEYDOWN, pygame.KEYUP) and e.key in keys:
+                setattr(self, keys[e.key], e.type == pygame.KEYDOWN)
+            elif e.type == pygame.MOUSEMOTION:
+                # Window pixel i spans [i, i+1): its centre is i + 0.5, in frame pixels / scale.
+                self.pointer = ((e.pos[0] + 0.5) / self.scale, (e.pos[1] + 0.5) / self.scale)
+                self.sample(now)
+            elif e.type == pygame.WINDOWLEAVE:
+                self.pointer = None
+
+    def sample(self, now: float) -> None:
+        p = self.pointer
+        self.samples.append((now, *(p if p else (np.nan, np.nan)), p is not None))
+
+    @property
+    def action(self) -> np.ndarray:
+        steer = (1.0 if self.right else 0.0) - (1.0 if self.left else 0.0)
+        return np.array([steer, 1.0 if self.gas else 0.0, BRAKE if self.brake else 0.0], np.float32)
+
+
+def drive_human(
+    sim,
+    seed: int,
+    screen=None,
+    scale: int = 6,
+    events: Callable[[], list] | None = None,
+    clock: Callable[[], float] = time.perf_counter,
+    realtime: bool = True,
+) -> tuple[Episode, GazeStream]:
+    """One human drive on track ``seed``: the episode and its mouse gaze stream."""
+    import pygame
+
+    events = events or pygame.event.get
+    frame = sim.reset(seed)
+    track = sim.track()
+    oracle = PurePursuitOracle(track)
+    inputs = KeyboardMouse(scale)
+    ticker = pygame.time.Clock()
+    frames, rows, display, total, lap = [], [], [], 0.0, False
+    while True:
+        inputs.handle(events(), clock())
+        if screen is not None:
+            surface = pygame.surfarray.make_surface(np.ascontiguousarray(frame.swapaxes(0, 1)))
+            screen.blit(pygame.transform.scale(surface, screen.get_size()), (0, 0))
+            pygame.display.flip()
+        shown = clock()
+        display.append(shown)
+        inputs.sample(shown)
+        car = sim.car_state()
+        decision = oracle.act(car)
+        action = inputs.action
+        frames.append(frame)
+        row = (
+            len(rows),
+            sim.sim_time,
+            *action,
+            *action,
+            car.x,
+            car.y,
+            car.heading,
+            car.speed,
+            *decision.target,
+            sim.zoom,
+            *decision.action,
+        )
+        result = sim.step(action)
+        total += result.reward
+        rows.append((*row, result.reward))
+        frame = result.frame
+        if result.terminated or result.truncated or inputs.quit:
+            lap = result.lap_finished
+            break
+        if realtime:
+            ticker.tick(sim.fps)
+    return _episode(frames, rows, track, seed, total, lap, sim), _stream(inputs, display, sim.fps)
+
+
+def _episode(frames, rows, track, seed, total, lap, sim) -> Episode:
+    columns = [
+        K.FRAME_INDEX,
+        K.TIMESTAMP,
+        *K.ACTION_COLUMNS,
+        *K.EXECUTED_COLUMNS,
+        *K.POSE_COLUMNS,
+        *K.TARGET_COLUMNS,
+        K.ZOOM,
+        *ORACLE_COLUMNS,
+        K.REWARD,
+    ]
+    table = pd.DataFrame(rows, columns=columns)
+    table[K.FRAME_INDEX] = table[K.FRAME_INDEX].astype(np.int32)
+    for c in columns[1:]:
+        table[c] = table[c].astype(np.float64 if c == K.TIMESTAMP else np.float32)
+    times = table[K.TIMESTAMP].to_numpy()
+    tiles = sim.tiles_visited() if hasattr(sim, "tiles_visited") else 0
+    meta = {
+        "seed": int(seed),
+        "return": float(total),
+        "lap_finished": bool(lap),
+        "tiles_visited": tiles,
+        "track_tiles": len(track),
+        "lap_fraction": tiles / len(track),
+        "camera": "top",
+        "fps": sim.fps,
+        "driver": "human",
+        "labels": "steer/gas/brake = the human's keyboard action; oracle_* = the oracle's, for reference",
+        "sync_markers": {"start": float(times[0]), "end": float(times[-1])},
+    }
+    return Episode(np.stack(frames).astype(np.uint8), table, track, meta)
+
+
+def _stream(inputs: KeyboardMouse, display: list[float], fps: float) -> GazeStream:
+    """The pointer samples, re-timed against the moments the frames appeared.
+
+    Frame k appeared at host time ``display[k]`` and shows sim time k / fps. The window may
+    fall below 50 fps now and then, so host time is not a linear function of sim time; each
+    sample is placed on the "display clock" ``display[0] + sim(t)`` with sim(t) interpolated
+    between the frames around it. The markers "start" and "end" (first and last frame shown)
+    are then exact, and sync's linear fit holds whatever the frame rate did.
+    """
+    s = np.array(inputs.samples, dtype=np.float64).reshape(-1, 4)
+    shown = np.asarray(display, dtype=np.float64)
+    sim = np.arange(len(shown)) / fps
+    t = shown[0] + np.interp(s[:, 0], shown, sim)
+    duration = t[-1] - t[0] if len(t) > 1 else 0.0
+    return GazeStream(
+        t=t,
+        x=s[:, 1],
+        y=s[:, 2],
+        valid=s[:, 3] > 0,
+        source="mouse",
+        rate_hz=(len(t) - 1) / duration if duration > 0 else fps,
+        markers={"start": float(shown[0]), "end": float(shown[0] + sim[-1])},
+        extra={
+            "clock": "time.perf_counter of the driving process, re-timed to the frames",
+            "scale": inputs.scale,
+            "display_times_s": shown.tolist(),
+        },
+    )
+
+
+def record_human_episode(
+    out: Path, seed: int, screen, scale: int, max_steps: int, episode: int | None = None, **loop_kw
+) -> int:
+    """Drive once and add the episode (and its mouse stream) to dataset ``out``."""
+    from gazedrive.data.store import DatasetWriter, rebuild_index, write_episode
+    from gazedrive.gaze.stream import refuse_existing, write_stream
+    from gazedrive.sim.env import ENV_ID, CarRacingSimulator
+
+    out = Path(out)
+    info = out / K.META_DIR / K.INFO_FILE
+    if out.exists() and any(out.iterdir()) and not info.is_file():
+        raise GazedriveError(f"{out}: exists and is not a gazedrive dataset")
+    done = sorted(int(p.stem[3:]) for p in (out / K.DATA_DIR).glob("ep_*.parquet"))
+    index = (done[-1] + 1 if done else 0) if episode is None else episode
+    if index in done:
+        raise GazedriveError(f"{out}: episode {index} already exists; choose another --episode")
+    refuse_existing(out, [index], overwrite=False)
+    sim = CarRacingSimulator(max_steps=max_steps)
+    try:
+        ep, stream = drive_human(sim, seed, screen, scale, **loop_kw)
+    finally:
+        sim.close()
+    if not info.is_file():
+        DatasetWriter(
+            out,
+            {
+                "env_id": ENV_ID,
+                "fps": sim.fps,
+                "frame_shape": list(ep.frames.shape[1:]),
+                "camera": "top",
+                "timestamp_clock": "simulator seconds since the first frame",
+                "drive": {"driver": "human", "gaze": "mouse"},
+            },
+        )
+    write_stream(out, index, stream)  # the data file, written next, is the episode's commit point
+    write_episode(out, index, ep)
+    rebuild_index(out)
+    return index

@@ -1,0 +1,253 @@
+"""Saliency maps from synced gaze: eq. 1 of the paper, plus the central-bias crops of 2.2.
+
+Eq. 1: ``S(x, y) = exp(-((x − μx)² + (y − μy)²) / 2σ²)`` with σ = 20/227 of the frame width
+(8.46 px at 96 px), evaluated at pixel centres (array index [r, c] ↔ (c + 0.5, r + 0.5)), so
+the peak is 1 at the gaze point and exp(−1/2) one σ away. The map is separable, so a batch is
+one outer product of two 1-D Gaussians per frame; frames without valid gaze get all zeros.
+
+Output ``<root>/salmaps/<config hash>/``: ``config.json`` (the SaliencyConfig, which names the
+sync folder it read), ``ep_XXXXXX.npz`` per episode with the keys of docs/FORMAT.md, and
+``overview.png`` (frames with their map and gaze point, for a person to check). Training code
+reads it with :func:`load_salmaps`.
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from gazedrive import constants as K
+from gazedrive.config import StageConfig
+from gazedrive.data.store import DatasetReader, episode_name
+from gazedrive.errors import GazedriveError
+from gazedrive.gaze.debias import central_bias_crops
+from gazedrive.gaze.sync import latest_sync, load_sync
+from gazedrive.io import atomic_path
+from gazedrive.sim.camera import HUD_FRACTION
+
+MAP_KEYS = (
+    "maps",
+    "gaze",
+    "valid",
+    "aug_frames",
+    "aug_maps",
+    "aug_gaze",
+    "aug_source",
+    "aug_corner",
+)
+
+
+@dataclass(frozen=True)
+class SaliencyConfig(StageConfig):
+    sync_hash: str = ""
+    sigma_frac: float = 20 / 227
+    debias: bool = True
+    central_side_sigmas: float = 2.0  # side of the central square, in σ
+    crop_reach_sigmas: float = 2.0  # crops reach this far past the centre (half the 4σ square)
+    mask_hud_in_crops: bool = True
+
+    def __post_init__(self) -> None:
+        if not self.sigma_frac > 0:
+            raise ValueError(f"sigma_frac must be > 0, got {self.sigma_frac}")
+        if not (self.central_side_sigmas > 0 and self.crop_reach_sigmas >= 0):
+            raise ValueError("central_side_sigmas must be > 0 and crop_reach_sigmas ≥ 0")
+
+    def sigma(self, width: int) -> float:
+        return self.sigma_frac * width
+
+
+def gaussian_maps(
+    gaze: np.ndarray,
+    height: int,
+    width: int,
+    sigma: float,
+    valid: np.ndarray | None = None,
+    chunk: int = 64,
+) -> np.ndarray:
+    """Eq. 1 for each gaze point (N, 2) → float16 maps (N, H, W); zeros where not ``valid``."""
+    gaze = np.asarray(gaze, dtype=np.float32).reshape(-1, 2)
+    ok = np.isfinite(gaze).all(1)
+    if valid is not None:
+        ok &= np.asarray(valid, bool)
+    inv = np.float32(-0.5 / sigma**2)
+    cols = (np.arange(width, dtype=np.float32) + 0.5)[None, :]
+    rows = (np.arange(height, dtype=np.float32) + 0.5)[None, :]
+    g = np.where(ok[:, None], gaze, np.float32(0))
+    fx = np.exp(np.square(cols - g[:, :1]) * inv) * ok[:, None]
+    fy = np.exp(np.square(rows - g[:, 1:]) * inv)
+    out = np.empty((len(g), height, width), dtype=np.float16)
+    # One reused float32 buffer per chunk: it stays in cache and is never re-allocated.
+    scratch = np.empty((min(chunk, len(g)), height, width), dtype=np.float32)
+    for a in range(0, len(g), chunk):
+        n = min(chunk, len(g) - a)
+        np.multiply(fy[a : a + n, :, None], fx[a : a + n, None, :], out=scratch[:n])
+        to_float16(scratch[:n], out[a : a + n])
+    return out
+
+
+TORCH_GRAIN = 32768  # torch runs element-wise copies of at most this many values inline
+
+
+def to_float16(values: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """float32 → float16, bit-identical to ``astype(np.float16)`` but fast on tiny values.
+
+    numpy converts subnormal half floats (most of a Gaussian map's tail) on a slow path,
+    ~90 ns per value here; torch's converter gives the same bits at well under 1 ns. It is
+    fed slices small enough to run on the calling thread: on a busy machine torch's
+    multi-threaded copy was 15× slower than a single thread.
+    """
+    values = np.ascontiguousarray(values, dtype=np.float32)
+    if out is None:
+        out = np.empty(values.shape, dtype=np.float16)
+    try:
+        import torch
+    except ImportError:  # torch is a dependency, but the maps do not need it
+        out[...] = values
+        return out
+    target = out if out.flags.c_contiguous else np.empty(out.shape, dtype=np.float16)
+    src, dst = torch.from_numpy(values.reshape(-1)), torch.from_numpy(target.reshape(-1))
+    for a in range(0, src.numel(), TORCH_GRAIN):
+        dst[a : a + TORCH_GRAIN].copy_(src[a : a + TORCH_GRAIN])
+    if target is not out:
+        out[...] = target
+    return out
+
+
+def episode_maps(
+    frames: np.ndarray,
+    gaze: np.ndarray,
+    valid: np.ndarray,
+    config: SaliencyConfig,
+    hud_rows: int | None = None,
+) -> dict[str, np.ndarray]:
+    """Everything one episode's npz holds (keys of docs/FORMAT.md). ``hud_rows`` is the
+    dataset's (meta/info.json; 0 for hood frames); by default CarRacing's 12 of 96."""
+    _n, height, width = frames.shape[:3]
+    sigma = config.sigma(width)
+    gaze = np.where(valid[:, None], gaze, np.nan).astype(np.float32)
+    out = {
+        "maps": gaussian_maps(gaze, height, width, sigma, valid),
+        "gaze": gaze,
+        "valid": valid.astype(bool),
+    }
+    if config.debias:
+        source = frames
+        if config.mask_hud_in_crops:
+            source = frames.copy()
+            rows = round(height * HUD_FRACTION) if hud_rows is None else hud_rows
+            if rows:
+                source[:, height - rows :] = 0
+        aug = central_bias_crops(
+            source, gaze, valid, sigma, config.central_side_sigmas, config.crop_reach_sigmas
+        )
+    else:
+        aug = {
+            "aug_frames": np.zeros((0, *frames.shape[1:]), np.uint8),
+            "aug_gaze": np.zeros((0, 2), np.float32),
+            "aug_source": np.zeros(0, np.int32),
+            "aug_corner": np.zeros(0, np.int8),
+        }
+    aug["aug_maps"] = gaussian_maps(aug["aug_gaze"], height, width, sigma)
+    return {**out, **aug}
+
+
+def salmaps_dataset(
+    root: str | Path,
+    config: SaliencyConfig,
+    figure: str | Path | None = None,
+    progress: bool = True,
+) -> Path:
+    """Write maps for every synced episode; return the output folder."""
+    root = Path(root)
+    reader = DatasetReader(root)
+    if not config.sync_hash:
+        config = SaliencyConfig(**{**config.to_dict(), "sync_hash": latest_sync(root)})
+    sync_folder = root / K.SYNC_DIR / config.sync_hash
+    if not (sync_folder / "config.json").is_file():
+        raise GazedriveError(f"{sync_folder}: no such sync output; run gazedrive sync first")
+    episodes = [
+        i
+        for i in reader.episode_indices()
+        if (sync_folder / f"{episode_name(i)}.parquet").is_file()
+    ]
+    if not episodes:
+        raise GazedriveError(f"{sync_folder}: holds no synced episode of {root}")
+    out = root / K.SALMAPS_DIR / config.config_hash()
+    shown = None
+    for i in tqdm(episodes, desc="salmaps", unit="ep", disable=not progress):
+        points = load_sync(root, config.sync_hash, i)
+        frames = reader.load_frames(i)
+        if len(points) != len(frames):
+            raise GazedriveError(
+                f"{sync_folder / episode_name(i)}.parquet: {len(points)} rows but "
+                f"the episode has {len(frames)} frames; rerun gazedrive sync"
+            )
+        arrays = episode_maps(
+            frames,
+            points[["x", "y"]].to_numpy(np.float32),
+            points["valid"].to_numpy(bool),
+            config,
+            hud_rows=reader.info.get("hud_rows"),
+        )
+        with atomic_path(out / f"{episode_name(i)}.npz") as tmp:
+            np.savez_compressed(tmp, **arrays)
+        if shown is None or (arrays["valid"].sum() and not shown[1]["valid"].sum()):
+            shown = (frames, arrays)
+    config.save(out / "config.json")
+    from gazedrive.gaze.figures import overlay_figure
+
+    for path in {out / "overview.png", *([Path(figure)] if figure else [])}:
+        overlay_figure(shown[0], shown[1], path)
+    return out
+
+
+@dataclass
+class SalmapSet:
+    """One salmaps/<hash>/ folder: its config and per-episode arrays."""
+
+    path: Path
+    config: SaliencyConfig
+
+    @property
+    def episodes(self) -> list[int]:
+        return sorted(int(p.stem[3:]) for p in self.path.glob("ep_*.npz"))
+
+    def load(self, episode: int) -> dict[str, np.ndarray]:
+        path = self.path / f"{episode_name(episode)}.npz"
+        if not path.is_file():
+            raise GazedriveError(f"{path}: no saliency maps for episode {episode}")
+        try:
+            with np.load(path, allow_pickle=False) as npz:
+                missing = [k for k in MAP_KEYS if k not in npz.files]
+                if missing:
+                    raise GazedriveError(f"{path}: missing array(s) {', '.join(missing)}")
+                return {k: npz[k] for k in MAP_KEYS}
+        except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
+            raise GazedriveError(f"{path}: corrupt saliency file ({exc})") from exc
+
+
+def load_salmaps(root: str | Path, hash: str | None = None) -> SalmapSet:
+    """The salmaps folder ``hash`` of a dataset, or the most recently written one."""
+    base = Path(root) / K.SALMAPS_DIR
+    if hash is None:
+        folders = [p for p in base.glob("*") if (p / "config.json").is_file()]
+        if not folders:
+            raise GazedriveError(f"{base}: no saliency maps; run gazedrive salmaps first")
+        path = max(folders, key=lambda p: (p / "config.json").stat().st_mtime_ns)
+    else:
+        path = base / hash
+        if not (path / "config.json").is_file():
+            known = sorted(p.name for p in base.glob("*") if p.is_dir())
+            raise GazedriveError(
+                f"{path}: no such salmaps folder (have: {', '.join(known) or 'none'})"
+            )
+    try:
+        data = json.loads((path / "config.json").read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise GazedriveError(f"{path / 'config.json'}: unreadable ({exc})") from exc
+    return SalmapSet(path, SaliencyConfig.from_dict(data, source=str(path / "config.json")))

@@ -1,0 +1,92 @@
+"""The gaze verbs through gazedrive.cli.main, on a copy of what collect wrote."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+
+from gazedrive.cli import build_parser, main
+from gazedrive.gaze.saliency import load_salmaps
+from gazedrive.gaze.stream import stream_episodes
+from test_gaze_ogama import RECT, trial_data, write_text  # tests/ is on sys.path under pytest
+
+
+def test_synth_sync_salmaps_on_collected_data(tiny_dataset, tmp_path, capsys):
+    root = tmp_path / "ds"
+    shutil.copytree(tiny_dataset.root, root)
+    assert main(["gaze", "synth", str(root), "--no-progress"]) == 0
+    assert stream_episodes(root) == tiny_dataset.episode_indices()
+    assert main(["sync", str(root), "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "weights 1, 0.8, 0.64, 0.512, 0.41" in out and "frames with gaze" in out
+    figure = tmp_path / "check.png"
+    assert main(["salmaps", str(root), "--figure", str(figure), "--no-progress"]) == 0
+    assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    maps = load_salmaps(root)
+    assert (maps.path / "overview.png").is_file()
+    assert maps.episodes == tiny_dataset.episode_indices()
+    arrays = maps.load(0)
+    assert arrays["maps"].shape == (150, 96, 96) and arrays["valid"].mean() > 0.9
+    # Synthetic gaze lands on the road ahead: the maps peak where the gaze is.
+    i = int(np.flatnonzero(arrays["valid"])[0])
+    peak = np.unravel_index(arrays["maps"][i].argmax(), (96, 96))
+    assert (
+        abs(peak[1] + 0.5 - arrays["gaze"][i, 0]) <= 0.5
+        and abs(peak[0] + 0.5 - arrays["gaze"][i, 1]) <= 0.5
+    )
+    # Running synth again without --overwrite is refused with a one-line error, exit 2.
+    assert main(["gaze", "synth", str(root), "--no-progress"]) == 2
+    assert "--overwrite" in capsys.readouterr().err
+
+
+def test_import_ogama_verb(tiny_dataset, tmp_path, capsys):
+    root = tmp_path / "ds"
+    shutil.copytree(tiny_dataset.root, root)
+    export = write_text(tmp_path / "export.txt", [trial_data(1), trial_data(2)], sep=";")
+    rect = ",".join(f"{v:g}" for v in RECT)
+    argv = [
+        "gaze",
+        "import-ogama",
+        str(export),
+        "--episodes",
+        str(root),
+        "--frame-rect",
+        rect,
+        "--marker-key",
+        "start=F5",
+        "--marker-key",
+        "end=F6",
+        "--map",
+        "1=3",
+        "--map",
+        "2=4",
+    ]
+    assert main(argv) == 0
+    assert stream_episodes(root) == [3, 4]
+    assert (
+        main(
+            [
+                "gaze",
+                "import-ogama",
+                str(export),
+                "--episodes",
+                str(root),
+                "--frame-rect",
+                rect,
+                "--subject",
+                "nobody",
+            ]
+        )
+        == 2
+    )
+    assert "no subject 'nobody' (subjects: P01)" in capsys.readouterr().err
+
+
+def test_drive_has_human_as_one_mode():
+    parser = build_parser()
+    args = parser.parse_args(["drive", "--human", "--out", "x"])
+    assert args.human and args.scale == 6
+    with pytest.raises(SystemExit):
+        parser.parse_args(["drive", "--out", "x"])  # a mode is required

@@ -1,0 +1,141 @@
+"""Human driving with the mouse as gaze, headless: real pygame events posted into the loop."""
+
+from __future__ import annotations
+
+import numpy as np
+import pygame
+import pytest
+
+from gazedrive.data.store import DatasetReader
+from gazedrive.errors import GazedriveError
+from gazedrive.gaze.mouse import ORACLE_COLUMNS, drive_human, record_human_episode
+from gazedrive.gaze.stream import read_stream
+from gazedrive.gaze.sync import SyncConfig, load_sync, sync_dataset
+from gazedrive.sim.env import CarRacingSimulator
+
+SCALE = 4
+
+
+def key(kind, code):
+    return pygame.event.Event(kind, key=code, mod=0, unicode="", scancode=0)
+
+
+def scripted_events(script: dict[int, list]):
+    """An event source that posts real pygame events at given loop steps, then reads the queue."""
+    step = {"n": 0}
+
+    def source() -> list:
+        for event in script.get(step["n"], []):
+            pygame.event.post(event)
+        step["n"] += 1
+        return pygame.event.get()
+
+    return source
+
+
+def paced_clock(step: float = 0.01):
+    """A clock that advances 10 ms per reading: the loop reads it twice per frame, so frames
+    appear every 20 ms, as when driving in real time at 50 fps."""
+    ticks = {"n": 0}
+
+    def now() -> float:
+        ticks["n"] += 1
+        return 500.0 + ticks["n"] * step
+
+    return now
+
+
+SCRIPT = {
+    0: [key(pygame.KEYDOWN, pygame.K_UP)],
+    5: [pygame.event.Event(pygame.MOUSEMOTION, pos=(200, 100), rel=(0, 0), buttons=(0, 0, 0))],
+    10: [key(pygame.KEYDOWN, pygame.K_LEFT)],
+    20: [key(pygame.KEYUP, pygame.K_LEFT), key(pygame.KEYDOWN, pygame.K_DOWN)],
+    25: [
+        key(pygame.KEYUP, pygame.K_DOWN),
+        key(pygame.KEYUP, pygame.K_UP),
+        pygame.event.Event(pygame.MOUSEMOTION, pos=(40, 300), rel=(0, 0), buttons=(0, 0, 0)),
+    ],
+}
+
+
+@pytest.fixture
+def screen():
+    pygame.display.init()  # SDL_VIDEODRIVER=dummy (tests/conftest.py)
+    surface = pygame.display.set_mode((96 * SCALE, 96 * SCALE))
+    pygame.event.clear()
+    yield surface
+    pygame.display.quit()
+
+
+def test_keys_drive_and_the_mouse_is_recorded(screen):
+    sim = CarRacingSimulator(max_steps=30)
+    try:
+        episode, stream = drive_human(
+            sim,
+            seed=3,
+            screen=screen,
+            scale=SCALE,
+            events=scripted_events(SCRIPT),
+            clock=paced_clock(),
+            realtime=False,
+        )
+    finally:
+        sim.close()
+    table = episode.table
+    assert len(table) == 30 and episode.frames.shape == (30, 96, 96, 3)
+    steer, gas, brake = (table[c].to_numpy() for c in ("steer", "gas", "brake"))
+    np.testing.assert_array_equal(gas, [1.0] * 25 + [0.0] * 5)
+    np.testing.assert_array_equal(steer, [0.0] * 10 + [-1.0] * 10 + [0.0] * 10)
+    np.testing.assert_array_equal(
+        brake, np.r_[np.zeros(20), np.full(5, 0.8), np.zeros(5)].astype(np.float32)
+    )
+    # The labels are the human's keys, executed as they are; the oracle's differ.
+    np.testing.assert_array_equal(table["exec_steer"], steer)
+    assert set(ORACLE_COLUMNS) <= set(table.columns)
+    assert not np.array_equal(table["oracle_steer"], steer)
+    assert episode.meta["driver"] == "human"
+    assert episode.meta["sync_markers"] == {"start": 0.0, "end": 29 / 50}
+    # Mouse: window pixel (200, 100) at scale 4 → frame (200.5 / 4, 100.5 / 4).
+    assert stream.source == "mouse" and set(stream.markers) == {"start", "end"}
+    assert not stream.valid[:5].any()  # one sample per frame before any motion: invalid
+    first = np.flatnonzero(stream.valid)[0]
+    assert (stream.x[first], stream.y[first]) == (50.125, 25.125)
+    assert (stream.x[-1], stream.y[-1]) == (10.125, 75.125)
+    # 30 frame samples + 2 motion events, on a clock that only moves forward.
+    assert len(stream) == 32 and np.all(np.diff(stream.t) >= 0)
+    assert stream.markers["start"] <= stream.t[5] <= stream.markers["end"]
+
+
+def test_escape_ends_the_drive_and_episodes_accumulate(screen, tmp_path):
+    out = tmp_path / "human"
+    stop = {
+        12: [key(pygame.KEYDOWN, pygame.K_ESCAPE)],
+        2: [pygame.event.Event(pygame.MOUSEMOTION, pos=(192, 120), rel=(0, 0), buttons=(0, 0, 0))],
+    }
+    first = record_human_episode(
+        out, 1, screen, SCALE, max_steps=50, events=scripted_events(stop), realtime=False
+    )
+    second = record_human_episode(
+        out, 2, screen, SCALE, max_steps=8, events=scripted_events({}), realtime=False
+    )
+    assert (first, second) == (0, 1)
+    reader = DatasetReader(out)
+    assert reader.episode_indices() == [0, 1]
+    assert len(reader.load_table(0)) == 13 and len(reader.load_table(1)) == 8  # Esc at step 12
+    assert read_stream(out, 0).source == "mouse"
+    with pytest.raises(GazedriveError, match="episode 1 already exists"):
+        record_human_episode(
+            out,
+            3,
+            screen,
+            SCALE,
+            max_steps=5,
+            episode=1,
+            events=scripted_events({}),
+            realtime=False,
+        )
+    # The mouse stream goes through sync like any tracker's: frame gaze = the pointer.
+    sync_dataset(out, SyncConfig(), progress=False)
+    points = load_sync(out, SyncConfig().config_hash(), 0)
+    assert not points["valid"][:2].any() and points["valid"][2:].all()
+    np.testing.assert_allclose(points.loc[2:, ["x", "y"]], np.tile([48.125, 30.125], (11, 1)))

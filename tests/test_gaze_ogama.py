@@ -1,0 +1,316 @@
+"""OGAMA import: text exports (tab and ;), the real SQLite template, and malformed input."""
+
+from __future__ import annotations
+
+import shutil
+import sqlite3
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gazedrive.errors import GazedriveError
+from gazedrive.gaze.ogama import OgamaImportConfig, import_ogama, read_recordings, to_stream
+from gazedrive.gaze.saliency import SaliencyConfig, load_salmaps, salmaps_dataset
+from gazedrive.gaze.stream import read_stream
+from gazedrive.gaze.sync import SyncConfig, load_sync, sync_dataset
+
+TEMPLATE = Path("/work/shared/ogama/OgamaDatabaseTemplate.db")
+COLUMNS = [
+    "SubjectName",
+    "SubjectCategory",
+    "Age",
+    "Sex",
+    "Handedness",
+    "Comments",
+    "TrialID",
+    "TrialName",
+    "TrialSequence",
+    "TrialCategory",
+    "TrialStartTime",
+    "Duration",
+    "EliminateData",
+    "EventEventID",
+    "EventSequence",
+    "EventTime",
+    "EventType",
+    "EventTask",
+    "EventParam",
+    "Time",
+    "PupilDiaX",
+    "PupilDiaY",
+    "GazePosX",
+    "GazePosY",
+    "MousePosX",
+    "MousePosY",
+    "EventID",
+]
+RECT = (100.0, 50.0, 768.0, 768.0)  # the 96-px frame shown 8x at (100, 50) on the screen
+GAZE_FRAME = (40.0, 30.0)  # → screen (100 + 40·8, 50 + 30·8) = (420, 290)
+T0 = 500_000  # TrialStartTime, ms on the tracker clock
+
+
+def trial_data(trial: int = 1, seconds: float = 4.0):
+    """Samples at 60 Hz (integer ms, as OGAMA stores them) with a blink at 1.5–1.7 s after
+    the trial start, F5 at +500 ms (sim 0) and F6 at +3480 ms (sim 2.98, the last frame)."""
+    t = T0 + np.round(np.arange(0, seconds, 1 / 60) * 1000).astype(int)
+    blink = (t >= T0 + 1500) & (t < T0 + 1700)
+    gx = np.where(blink, 0.0, RECT[0] + GAZE_FRAME[0] * 8)
+    gy = np.where(blink, 0.0, RECT[1] + GAZE_FRAME[1] * 8)
+    pupil = np.where(blink, 0.0, 3.25)
+    samples = [
+        (int(a), float(p), float(x), float(y)) for a, p, x, y in zip(t, pupil, gx, gy, strict=True)
+    ]
+    events = [
+        (500, "Key", "Down", "Key: F5"),
+        (3480, "Key", "Down", "Key: F6"),
+        (1000, "Mouse", "Down", "Left"),
+    ]
+    return trial, samples, events
+
+
+def write_text(path: Path, trials, sep: str = "\t", comma: bool = False, subject: str = "P01"):
+    def num(v) -> str:
+        text = f"{v:g}" if isinstance(v, float) else str(v)
+        return text.replace(".", ",") if comma else text
+
+    lines = ["# OGAMA raw data export", "# exported for gazedrive tests", sep.join(COLUMNS) + sep]
+    for trial, samples, events in trials:
+        head = {
+            "SubjectName": subject,
+            "Age": "31",
+            "Sex": "f",
+            "Handedness": "right",
+            "TrialID": str(trial),
+            "TrialName": f"drive{trial}",
+            "TrialSequence": str(trial),
+            "TrialStartTime": str(T0),
+            "Duration": "4000",
+        }
+        rows = []
+        for time, pupil, gx, gy in samples:
+            rows.append(
+                {
+                    **head,
+                    "Time": str(time),
+                    "PupilDiaX": num(pupil),
+                    "PupilDiaY": num(pupil),
+                    "GazePosX": num(gx),
+                    "GazePosY": num(gy),
+                    "MousePosX": "0",
+                    "MousePosY": "0",
+                }
+            )
+        for k, (etime, etype, task, param) in enumerate(events):
+            rows.append(
+                {
+                    **head,
+                    "EventEventID": str(k + 1),
+                    "EventTime": str(etime),
+                    "EventType": etype,
+                    "EventTask": task,
+                    "EventParam": param,
+                }
+            )
+        lines += [sep.join(r.get(c, "") for c in COLUMNS) + sep for r in rows]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def write_db(path: Path, trials, subject: str = "P01", table: str | None = None) -> Path:
+    shutil.copyfile(TEMPLATE, path)
+    con = sqlite3.connect(path)
+    con.execute(
+        "insert into Subjects (SubjectName, Category, Age, Sex, Handedness) "
+        "values (?, '', 31, 'f', 'right')",
+        (subject,),
+    )
+    (sql,) = con.execute("select sql from sqlite_master where name = 'Rawdata'").fetchone()
+    table = table or f"{subject}Rawdata"
+    con.execute(sql.replace("[Rawdata]", f"[{table}]"))
+    for trial, samples, events in trials:
+        con.execute(
+            "insert into Trials (SubjectName, TrialID, TrialName, TrialSequence, "
+            "TrialStartTime, Duration) values (?, ?, ?, ?, ?, 4000)",
+            (subject, trial, f"drive{trial}", trial, T0),
+        )
+        con.executemany(
+            f"insert into [{table}] (SubjectName, TrialSequence, Time, PupilDiaX, "
+            "PupilDiaY, GazePosX, GazePosY, MousePosX, MousePosY) "
+            "values (?, ?, ?, ?, ?, ?, ?, 0, 0)",
+            [(subject, trial, t, p, p, x, y) for t, p, x, y in samples],
+        )
+        con.executemany(
+            "insert into TrialEvents (SubjectName, TrialSequence, EventID, EventTime, "
+            "EventType, EventTask, EventParam) values (?, ?, ?, ?, ?, ?, ?)",
+            [(subject, trial, k + 1, *e) for k, e in enumerate(events)],
+        )
+    con.commit()
+    con.close()
+    return path
+
+
+CONFIG = OgamaImportConfig(frame_rect=RECT)
+
+
+def test_tab_and_semicolon_exports_give_the_same_stream(tmp_path):
+    tab = write_text(tmp_path / "tab.txt", [trial_data()])
+    semi = write_text(tmp_path / "semi.txt", [trial_data()], sep=";", comma=True)
+    streams = []
+    for path in (tab, semi):
+        recordings, source = read_recordings(path)
+        assert source == "ogama-text" and len(recordings) == 1
+        streams.append(to_stream(recordings[0], CONFIG, (96, 96), source))
+    a, b = streams
+    np.testing.assert_array_equal(a.t, b.t)
+    np.testing.assert_array_equal(a.x, b.x)
+    np.testing.assert_array_equal(a.valid, b.valid)
+    # Event rows are not samples: 240 samples at 60 Hz over 4 s; 12 blink samples invalid.
+    assert len(a) == 240 and int((~a.valid).sum()) == 12
+    assert np.allclose(a.x[a.valid], 40.0) and np.allclose(a.y[a.valid], 30.0)
+    # Markers: TrialStartTime + EventTime, in seconds; the mouse click is not a marker.
+    assert a.markers == {"start": 500.5, "end": 503.48}
+    assert a.t[0] == 500.0 and a.rate_hz == pytest.approx(60.0, rel=0.05)
+
+
+def _roundtrip(tiny_dataset, tmp_path, source: Path) -> Path:
+    root = tmp_path / "ds"
+    shutil.copytree(tiny_dataset.root, root)
+    written = import_ogama(source, root, OgamaImportConfig(frame_rect=RECT, episode_map={1: 2}))
+    assert list(written) == [2]
+    sync = SyncConfig()
+    sync_dataset(root, sync, progress=False)
+    points = load_sync(root, sync.config_hash(), 2)
+    # Blink at sim 1.0–1.2 s: frames whose latest valid sample is older than 100 ms lose gaze.
+    blind = points["frame_index"].between(56, 59)
+    assert not points["valid"][blind].any()
+    seen = points["frame_index"].between(0, 50) | points["frame_index"].between(66, 149)
+    assert points["valid"][seen].all()
+    np.testing.assert_allclose(points.loc[seen, ["x", "y"]], np.tile(GAZE_FRAME, (seen.sum(), 1)))
+    salmaps_dataset(root, SaliencyConfig(sync_hash=sync.config_hash()), progress=False)
+    maps = load_salmaps(root).load(2)
+    # (40, 30) is the corner shared by pixels [29..30, 39..40]: the four share the peak.
+    assert maps["maps"][10, 29:31, 39:41].min() == maps["maps"][10].max()
+    assert not maps["maps"][57].any()
+    return root
+
+
+def test_text_export_round_trips_through_sync_and_maps(tiny_dataset, tmp_path):
+    _roundtrip(tiny_dataset, tmp_path, write_text(tmp_path / "s.txt", [trial_data()]))
+
+
+def test_sqlite_project_round_trips_and_matches_the_text_export(tiny_dataset, tmp_path):
+    db = write_db(tmp_path / "project.db", [trial_data()])
+    root = _roundtrip(tiny_dataset, tmp_path, db)
+    from_db = read_stream(root, 2)
+    assert from_db.source == "ogama-db" and from_db.extra["trial_name"] == "drive1"
+    recordings, _ = read_recordings(write_text(tmp_path / "s.txt", [trial_data()]))
+    from_text = to_stream(recordings[0], CONFIG, (96, 96), "ogama-text")
+    np.testing.assert_array_equal(from_db.t, from_text.t)
+    np.testing.assert_array_equal(from_db.x, from_text.x)
+    assert from_db.markers == from_text.markers
+
+
+def _no_output(root: Path) -> bool:
+    return not list((root / "gaze").glob("*.parquet")) if (root / "gaze").exists() else True
+
+
+def _malformed(tmp_path: Path, lines_edit) -> Path:
+    path = write_text(tmp_path / "bad.txt", [trial_data(1), trial_data(2)])
+    lines = path.read_text().splitlines()
+    lines_edit(lines)
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def set_field(lines: list[str], index: int, column: str, value: str) -> None:
+    fields = lines[index].split("\t")
+    fields[COLUMNS.index(column)] = value
+    lines[index] = "\t".join(fields)
+
+
+# Lines: 1-2 comments, 3 header, 4-246 trial 1 (240 samples, 3 events), 247- trial 2.
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (
+            lambda ls: ls.__setitem__(2, ls[2].replace("GazePosY", "GazeY")),
+            r"bad.txt, line 3: missing column\(s\) GazePosY",
+        ),
+        (
+            lambda ls: set_field(ls, 9, "GazePosX", "far left"),
+            r"bad.txt, line 10: column GazePosX: 'far left' is not a number",
+        ),
+        (
+            lambda ls: set_field(ls, 9, "Time", "12:00:01"),
+            r"bad.txt, line 10: column Time: '12:00:01' is not a number",
+        ),
+        # In trial 2, after trial 1 parsed fine: a sample earlier than the one before it.
+        (lambda ls: set_field(ls, 300, "Time", str(T0)), r"bad.txt, line 301: Time goes backwards"),
+        (
+            lambda ls: ls.__setitem__(5, ls[5] + "\textra\tfields"),
+            r"bad.txt, line 6: 30 fields, the header has 27",
+        ),
+    ],
+)
+def test_malformed_text_names_file_and_line_and_writes_nothing(
+    tiny_dataset, tmp_path, edit, message
+):
+    root = tmp_path / "ds"
+    shutil.copytree(tiny_dataset.root, root)
+    path = _malformed(tmp_path, edit)
+    with pytest.raises(GazedriveError, match=message):
+        import_ogama(path, root, CONFIG)
+    assert _no_output(root)
+
+
+def test_empty_file_and_missing_markers_and_subjects(tiny_dataset, tmp_path):
+    root = tmp_path / "ds"
+    shutil.copytree(tiny_dataset.root, root)
+    empty = tmp_path / "empty.txt"
+    empty.write_text("# only a comment\n\n")
+    with pytest.raises(GazedriveError, match=r"empty\.txt: empty file"):
+        import_ogama(empty, root, CONFIG)
+    no_keys = tmp_path / "nokeys.txt"
+    write_text(no_keys, [trial_data()])
+    with pytest.raises(GazedriveError, match=r"no key press of F9 \(start\)"):
+        import_ogama(no_keys, root, OgamaImportConfig(frame_rect=RECT, marker_keys={"start": "F9"}))
+    both = tmp_path / "both.txt"
+    write_text(both, [trial_data()])
+    with both.open("a") as fh:
+        fh.write(
+            write_text(tmp_path / "p2.txt", [trial_data()], subject="P02")
+            .read_text()
+            .split("\n", 3)[3]
+        )
+    with pytest.raises(GazedriveError, match=r"2 subjects .*--subject"):
+        import_ogama(both, root, CONFIG)
+    assert _no_output(root)
+    written = import_ogama(both, root, OgamaImportConfig(frame_rect=RECT, subject="p02"))
+    assert list(written) == [0] and read_stream(root, 0).extra["subject"] == "P02"
+
+
+def test_database_without_the_subject_table_or_with_text_in_numbers(tiny_dataset, tmp_path):
+    root = tmp_path / "ds"
+    shutil.copytree(tiny_dataset.root, root)
+    db = write_db(tmp_path / "p.db", [trial_data()], subject="P02", table="SomeoneRawdata")
+    with pytest.raises(
+        GazedriveError,
+        match=r"p.db: table 'P02Rawdata' does not exist \(subject "
+        r"tables: SomeoneRawdata\)",
+    ):
+        import_ogama(db, root, CONFIG)
+    db = write_db(tmp_path / "q.db", [trial_data()])
+    con = sqlite3.connect(db)
+    con.execute("update P01Rawdata set GazePosX = 'n/a' where ID = 3")
+    con.commit()
+    con.close()
+    with pytest.raises(
+        GazedriveError, match=r"q\.db, table P01Rawdata, row ID 3: column GazePosX: 'n/a'"
+    ):
+        import_ogama(db, root, CONFIG)
+    not_db = tmp_path / "x.db"
+    not_db.write_bytes(b"SQLite format 3\x00" + b"\x00" * 100)
+    with pytest.raises(GazedriveError, match=r"x\.db"):
+        import_ogama(not_db, root, CONFIG)
+    assert _no_output(root)
