@@ -165,8 +165,35 @@ def test_the_camera_is_a_parameter(tiny_dataset):
     big, _ = synthesize(*args, TopDownCamera(192, 192), CONFIG, episode=0)
     small, _ = synthesize(*args, TopDownCamera(96, 96), CONFIG, episode=0)
     assert np.nanmax(big.x) > 100 and np.nanmax(small.x) < 96
-    with pytest.raises(GazedriveError, match="no projection for camera 'hood'"):
-        camera_for({"camera": "hood"})
+    with pytest.raises(GazedriveError, match="no projection for camera 'fisheye'"):
+        camera_for({"camera": "fisheye"})
+    hood = camera_for(
+        {"camera": "hood", "frame_shape": [64, 64, 3], "camera_params": {"pitch_deg": 8.0}}
+    )
+    assert (hood.width, hood.pitch_deg, hood.hud_rows) == (64, 8.0, 0)
+
+
+def test_gaze_on_hood_frames_lands_on_the_road(tmp_path):
+    from colors import is_road
+    from conftest import make_dataset
+
+    reader = make_dataset(tmp_path / "hood", episodes=1, max_steps=200, camera="hood")
+    camera = camera_for(reader.info)
+    stream, _ = synthesize(
+        reader.load_table(0), reader.load_track(0), reader.load_meta(0), camera, CONFIG, episode=0
+    )
+    frames = reader.load_frames(0)
+    start = stream.markers["start"]
+    ok = stream.valid & np.isfinite(stream.x)
+    idx = np.clip(np.round((stream.t[ok] - start) * 50).astype(int), 0, len(frames) - 1)
+    cols = np.clip(np.floor(stream.x[ok]).astype(int), 0, 95)
+    rows = np.clip(np.floor(stream.y[ok]).astype(int), 0, 95)
+    on_road = is_road(frames[idx, rows, cols])
+    # The far point sits a pixel or two under the horizon: allow a pixel of tolerance.
+    near = np.zeros_like(on_road)
+    for dr in (-1, 0, 1):
+        near |= is_road(frames[idx, np.clip(rows + dr, 0, 95), cols])
+    assert near.mean() >= 0.8, (on_road.mean(), near.mean())
 
 
 def test_synth_dataset_writes_real_streams_and_refuses_to_overwrite(tiny_dataset, tmp_path):

@@ -1,4 +1,5 @@
-"""``gazedrive drive``: drive CarRacing yourself (--human), recording the mouse as gaze."""
+"""``gazedrive drive``: drive CarRacing yourself (--human, the mouse recorded as gaze), or
+watch a trained driver drive (--model)."""
 
 from __future__ import annotations
 
@@ -17,6 +18,10 @@ pointer where you look: it is recorded as the gaze stream (source "mouse"), as S
 mouse tracking in place of an eye tracker. The episode's label columns steer/gas/brake are
 YOUR action; the oracle's action for the same state is stored as oracle_steer/gas/brake.
 Then: gazedrive sync runs/me && gazedrive salmaps runs/me
+
+  gazedrive drive --model runs/repro/runs/seed_0/model2 --video model2.gif
+watches a trained driver (Model1/2/3 run folder) drive a held-out track (default seed
+900000) in closed loop and writes a GIF: the frame beside its attention map overlay.
 """
 
 
@@ -34,8 +39,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="you drive with the keyboard; the mouse is the gaze proxy",
     )
-    p.add_argument("--out", required=True, help="dataset folder (created if missing)")
-    p.add_argument("--seed", type=int, default=0, help="track seed (default 0)")
+    mode.add_argument("--model", metavar="RUN", help="a trained driver's run folder to watch")
+    p.add_argument("--out", help="--human: dataset folder (created if missing)")
+    p.add_argument("--video", help="--model: write the drive as a GIF with attention overlay")
+    p.add_argument("--seed", type=int, help="track seed (default 0; --model: 900000, held out)")
     p.add_argument("--episode", type=int, help="episode index (default: the next free one)")
     p.add_argument("--max-steps", type=positive_int, default=1000, help="step limit (default 1000)")
     p.add_argument("--scale", type=positive_int, default=6, help="window pixels per frame pixel")
@@ -45,12 +52,30 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     if args.human:
         return run_human(args)
-    raise AssertionError("argparse requires one mode")
+    return run_model(args)
+
+
+def run_model(args: argparse.Namespace) -> int:
+    from gazedrive.eval.closed_loop import held_out_seeds
+    from gazedrive.eval.watch import watch
+
+    seed = held_out_seeds(1)[0] if args.seed is None else args.seed
+    r = watch(args.model, seed, args.max_steps, args.video)
+    print(
+        f"track {seed}: reward {r.reward:.1f}, lap {r.lap_fraction:.0%} "
+        f"({'finished' if r.lap_finished else 'not finished'}), off road {r.off_road_fraction:.0%}, "
+        f"{r.steps} steps" + (f"; video {args.video}" if args.video else "")
+    )
+    return 0
 
 
 def run_human(args: argparse.Namespace) -> int:
+    from gazedrive.errors import GazedriveError
     from gazedrive.gaze.mouse import open_window, record_human_episode
 
+    if not args.out:
+        raise GazedriveError("--human needs --out DIR, the dataset to write the drive into")
+    args.seed = 0 if args.seed is None else args.seed
     screen = open_window((96 * args.scale, 96 * args.scale))
     index = record_human_episode(
         Path(args.out), args.seed, screen, args.scale, args.max_steps, args.episode

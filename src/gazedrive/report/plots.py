@@ -8,10 +8,10 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")  # headless: figures go to files only
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from gazedrive.io import atomic_path  # noqa: E402
+from gazedrive.io import atomic_path
 
 COLOURS = {"Model1": "#4C72B0", "Model2": "#DD8452", "Model3": "#55A868", "Oracle": "#8C8C8C"}
 
@@ -34,8 +34,10 @@ def bars_with_ci(
     names = list(groups)
     means = np.array([groups[n]["mean"] for n in names])
     err = np.array(
-        [[groups[n]["mean"] - groups[n]["low"] for n in names],
-         [groups[n]["high"] - groups[n]["mean"] for n in names]]
+        [
+            [groups[n]["mean"] - groups[n]["low"] for n in names],
+            [groups[n]["high"] - groups[n]["mean"] for n in names],
+        ]
     )
     fig, ax = plt.subplots(figsize=(1.4 + 1.1 * len(names), 3.2))
     x = np.arange(len(names))
@@ -89,7 +91,9 @@ def attention_grid(path: Path, columns: Mapping[str, Sequence[np.ndarray]], titl
     """Rows are frames, columns are views of them (frame, gaze map, RoadSal, products ...)."""
     names = list(columns)
     rows = len(columns[names[0]])
-    fig, axes = plt.subplots(rows, len(names), figsize=(1.7 * len(names), 1.7 * rows), squeeze=False)
+    fig, axes = plt.subplots(
+        rows, len(names), figsize=(1.7 * len(names), 1.7 * rows), squeeze=False
+    )
     for j, name in enumerate(names):
         for i in range(rows):
             ax = axes[i][j]

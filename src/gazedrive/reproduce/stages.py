@@ -28,23 +28,26 @@ class Stage:
 
 
 def settings_hash(settings: dict) -> str:
-    return hashlib.sha256(json.dumps(settings, sort_keys=True, default=str).encode()).hexdigest()[:12]
+    return hashlib.sha256(json.dumps(settings, sort_keys=True, default=str).encode()).hexdigest()[
+        :12
+    ]
 
 
-def run_stages(stages: list[Stage], out: Path, stream: TextIO = sys.stderr) -> dict[str, float]:
-    """Run (or skip) each stage in order; return seconds per stage (0 for skipped ones)."""
+def run_stages(stages: list[Stage], out: Path, stream: TextIO = sys.stderr) -> dict[str, dict]:
+    """Run (or skip) each stage in order; return {name: {seconds, skipped}} per stage, with a
+    skipped stage's seconds taken from the run that completed it."""
     markers = out / "stages"
     markers.mkdir(parents=True, exist_ok=True)
-    timings: dict[str, float] = {}
+    timings: dict[str, dict] = {}
     upstream_ran = False
     width = len(str(len(stages)))
     for i, stage in enumerate(stages, 1):
-        marker = markers / f"{stage.name}.json"
+        marker = markers / f"{stage.name.replace(' ', '_')}.json"
         digest = settings_hash(stage.settings)
         prefix = f"[{i:>{width}}/{len(stages)}] {stage.name:<24}"
         done = _read_marker(marker)
         if not upstream_ran and done.get("hash") == digest:
-            timings[stage.name] = 0.0
+            timings[stage.name] = {"seconds": done.get("seconds", 0.0), "skipped": True}
             print(f"{prefix} skipped (complete, took {done.get('seconds', 0):.1f} s)", file=stream)
             continue
         print(f"{prefix} running ...", file=stream, flush=True)
@@ -52,7 +55,7 @@ def run_stages(stages: list[Stage], out: Path, stream: TextIO = sys.stderr) -> d
         stage.run()
         seconds = time.perf_counter() - start
         write_json(marker, {"hash": digest, "seconds": seconds, "settings": stage.settings})
-        timings[stage.name] = seconds
+        timings[stage.name] = {"seconds": seconds, "skipped": False}
         upstream_ran = True
         print(f"{prefix} done in {seconds:.1f} s", file=stream, flush=True)
     return timings

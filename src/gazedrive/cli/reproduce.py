@@ -1,0 +1,50 @@
+"""``gazedrive reproduce``: the whole paper, from an empty folder to a report."""
+
+from __future__ import annotations
+
+import argparse
+
+EPILOG = """\
+stages: collect → gaze synth → sync → salmaps → per seed: train roadsal, model1 (Net2),
+net1 (AutoTaskSal), model2, model3 → evaluate → report. A finished stage leaves a marker in
+OUT/stages/, so re-running the same command after a kill continues where it stopped.
+
+scales:
+  test     5 short episodes, 1 seed, 1 epoch: checks every stage runs (about a minute)
+  quick    10 episodes, 2 seeds, a few epochs: a first look in minutes
+  default  10 episodes, 5 seeds, under an hour on 2 cores (the README's numbers)
+  paper    the paper's sizes: about 28,000 saliency frames, RoadSal batch 300
+
+examples:
+  gazedrive reproduce --scale quick --out runs/quick
+  gazedrive reproduce --out runs/repro            # default scale
+"""
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "reproduce",
+        help="run the whole pipeline end to end with defaults (resumable)",
+        description="Reproduce the paper end to end on the embedded simulator.",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--scale", choices=("test", "quick", "default", "paper"), default="default")
+    p.add_argument("--out", default="runs/repro", help="output folder (default runs/repro)")
+    p.add_argument("--camera", choices=("top", "hood"), help="override the scale's camera")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from gazedrive.reproduce.pipeline import reproduce
+    from gazedrive.reproduce.scales import SCALES
+
+    scale = SCALES[args.scale]
+    if args.camera:
+        scale = dataclasses.replace(scale, camera=args.camera)
+    timings = reproduce(scale, args.out)
+    total = sum(t["seconds"] for t in timings.values() if not t["skipped"])
+    print(f"{args.out}: done ({total:.0f} s this run); report: {args.out}/report/report.html")
+    return 0

@@ -1,0 +1,210 @@
+"""`gazedrive evaluate`: every comparison of the paper and more, into one results.json.
+
+Reads a reproduction folder (``data/`` from collect → salmaps, ``runs/seed_<s>/`` with the
+five trained runs per seed) and writes ``eval/results.json`` and ``eval/samples.npz``:
+
+- offline: Table 1 (eq. 6 per action and mean) on the held-out test episodes, per seed,
+  with 95 % bootstrap intervals over seeds and paired differences against Model1;
+- saliency: NSS, CC, KLD, SIM, AUC-Judd of RoadSal and Net1 on test frames with gaze,
+  beside the uniform, centre-prior and mean-training-map baselines; Net1's kept pixels;
+- closed loop: each driver on K held-out tracks (reward, lap fraction, time off road,
+  laps finished), the oracle as the reference row.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from gazedrive.config import StageConfig
+from gazedrive.data.datasets import SalmapsReader
+from gazedrive.data.store import DatasetReader
+from gazedrive.errors import GazedriveError
+from gazedrive.eval import saliency_eval as S
+from gazedrive.eval.closed_loop import OraclePolicy, evaluate_closed_loop, held_out_seeds
+from gazedrive.eval.offline import ACTIONS, evaluate_run
+from gazedrive.eval.stats import bootstrap_ci, paired_difference
+from gazedrive.io import atomic_path, write_json
+from gazedrive.models.pipeline import Pipeline
+
+DRIVERS = {"Model1": "model1", "Model2": "model2", "Model3": "model3"}
+ATTENTION = {"RoadSal": "roadsal", "Net1": "net1"}
+PAPER_TABLE1 = {"Model1": 0.01369, "Model2": 0.01145, "Model3": 0.034}
+
+
+@dataclass(frozen=True)
+class EvaluateConfig(StageConfig):
+    closed_loop_tracks: int = 5
+    closed_loop_steps: int = 1000
+    workers: int = 2
+    saliency_stride: int = 5  # score every n-th test frame: neighbours are near-copies
+    samples: int = 4  # frames kept for the report's attention figure
+
+
+class PipelinePolicy:
+    """Closed-loop policy of one driver run; picklable, loads its weights in the worker."""
+
+    def __init__(self, run: str) -> None:
+        self.run = run
+        self.pipeline: Pipeline | None = None
+
+    def __call__(self) -> PipelinePolicy:  # a factory for evaluate_closed_loop
+        return PipelinePolicy(self.run)
+
+    def reset(self, sim) -> None:
+        if self.pipeline is None:
+            self.pipeline = Pipeline.from_run(self.run)
+
+    def act(self, frame: np.ndarray) -> np.ndarray:
+        return self.pipeline.act(frame)
+
+
+def discover_runs(runs_root: Path) -> dict[int, dict[str, Path]]:
+    """{seed: {"roadsal": path, "model1": path, ...}} of the complete runs found."""
+    found: dict[int, dict[str, Path]] = {}
+    for folder in sorted(runs_root.glob("seed_*")):
+        match = re.fullmatch(r"seed_(\d+)", folder.name)
+        if not match:
+            continue
+        runs = {p.name: p for p in folder.iterdir() if (p / "weights.safetensors").is_file()}
+        if runs:
+            found[int(match.group(1))] = runs
+    if not found:
+        raise GazedriveError(
+            f"{runs_root}: no trained runs (expected seed_<n>/<model>/weights.safetensors)"
+        )
+    return found
+
+
+def _ci_rows(per_seed: list[dict], keys) -> dict:
+    return {k: bootstrap_ci([r[k] for r in per_seed]).as_dict() for k in keys}
+
+
+def offline(reader: DatasetReader, runs: dict[int, dict[str, Path]], test: list[int]) -> dict:
+    table: dict[str, dict] = {}
+    for name, folder in DRIVERS.items():
+        per_seed = [
+            {"seed": s, **evaluate_run(r[folder], reader, test)}
+            for s, r in sorted(runs.items())
+            if folder in r
+        ]
+        if per_seed:
+            table[name] = {"per_seed": per_seed, "ci": _ci_rows(per_seed, (*ACTIONS, "mean"))}
+    paired = {}
+    if "Model1" in table:
+        base = {r["seed"]: r["mean"] for r in table["Model1"]["per_seed"]}
+        for other in ("Model2", "Model3"):
+            if other in table:
+                rows = [r for r in table[other]["per_seed"] if r["seed"] in base]
+                a = [r["mean"] for r in rows]
+                b = [base[r["seed"]] for r in rows]
+                if rows:
+                    paired[f"{other} - Model1"] = paired_difference(a, b).as_dict()
+    return {"table": table, "paired": paired, "test_episodes": test}
+
+
+def saliency(
+    reader: DatasetReader,
+    salmaps: SalmapsReader,
+    runs: dict[int, dict[str, Path]],
+    test: list[int],
+    train: list[int],
+    config: EvaluateConfig,
+) -> tuple[dict, dict]:
+    frames, maps, fix = S.ground_truth(reader, salmaps, test)
+    keep = slice(None, None, config.saliency_stride)
+    frames, maps, fix = frames[keep], maps[keep], fix[keep]
+    hud = int(reader.info.get("hud_rows", 12))
+    results = {"frames": len(maps), "models": {}, "baselines": {}}
+    results["baselines"] = S.baseline_scores(maps, fix, S.mean_training_map(salmaps, train))
+    pick = np.linspace(0, len(frames) - 1, config.samples).round().astype(int)
+    samples = {"frames": frames[pick], "gaze_maps": maps[pick], "fixations": fix[pick]}
+    for name, folder in ATTENTION.items():
+        per_seed = []
+        for seed, r in sorted(runs.items()):
+            if folder not in r:
+                continue
+            pred = S.attention_maps(r[folder], frames, hud)
+            row = {"seed": seed, **S.score_maps(pred, maps, fix)}
+            row["kept_fraction"] = float((pred > 0.5).mean())
+            per_seed.append(row)
+            if name.lower() not in samples:
+                samples[name.lower()] = pred[pick]
+        if per_seed:
+            keys = [k for k in per_seed[0] if k != "seed"]
+            results["models"][name] = {"per_seed": per_seed, "ci": _ci_rows(per_seed, keys)}
+    return results, samples
+
+
+def closed_loop(runs: dict[int, dict[str, Path]], config: EvaluateConfig) -> dict:
+    seeds = held_out_seeds(config.closed_loop_tracks)
+    steps, workers = config.closed_loop_steps, config.workers
+    out = {"track_seeds": seeds, "max_steps": steps, "drivers": {}}
+    oracle = evaluate_closed_loop(OraclePolicy, seeds, steps, workers, desc="closed loop Oracle")
+    out["drivers"]["Oracle"] = {"per_seed": [{"seed": None, **_mean(oracle)}], "drives": oracle}
+    for name, folder in DRIVERS.items():
+        per_seed = []
+        for seed, r in sorted(runs.items()):
+            if folder in r:
+                drives = evaluate_closed_loop(
+                    PipelinePolicy(str(r[folder])),
+                    seeds,
+                    steps,
+                    workers,
+                    desc=f"closed loop {name} seed {seed}",
+                )
+                per_seed.append({"seed": seed, **_mean(drives), "drives": drives})
+        if per_seed:
+            keys = ("reward", "lap_fraction", "off_road_fraction", "laps_finished")
+            out["drivers"][name] = {"per_seed": per_seed, "ci": _ci_rows(per_seed, keys)}
+    return out
+
+
+def _mean(drives: list[dict]) -> dict:
+    return {
+        "reward": float(np.mean([d["reward"] for d in drives])),
+        "lap_fraction": float(np.mean([d["lap_fraction"] for d in drives])),
+        "off_road_fraction": float(np.mean([d["off_road_fraction"] for d in drives])),
+        "laps_finished": float(np.mean([d["lap_finished"] for d in drives])),
+    }
+
+
+def evaluate_all(root: str | Path, config: EvaluateConfig | None = None) -> dict:
+    """Evaluate the reproduction folder ``root``; write root/eval/{results.json, samples.npz}."""
+    config = config or EvaluateConfig()
+    root = Path(root)
+    reader = DatasetReader(root / "data")
+    runs = discover_runs(root / "runs")
+    test = reader.episode_indices("test")
+    if not test:
+        raise GazedriveError(f"{reader.root}: no test episodes (every fifth episode is one)")
+    train = reader.episode_indices("train")
+    torch.set_num_threads(max(1, torch.get_num_threads()))
+    results = {"config": config.to_dict(), "paper_table1": PAPER_TABLE1, "seeds": sorted(runs)}
+    results["offline"] = offline(reader, runs, test)
+    salmaps = SalmapsReader(reader.root)
+    results["saliency"], samples = saliency(reader, salmaps, runs, test, train, config)
+    samples.update(_driver_inputs(runs, samples["frames"]))
+    results["closed_loop"] = closed_loop(runs, config)
+    out = root / "eval"
+    write_json(out / "results.json", results)
+    with atomic_path(out / "samples.npz") as tmp:
+        np.savez_compressed(tmp, **samples)
+    return results
+
+
+def _driver_inputs(runs: dict[int, dict[str, Path]], frames: np.ndarray) -> dict:
+    """What Model2 and Model3 of the first seed see for the sample frames (for the figures)."""
+    first = runs[min(runs)]
+    inputs = {}
+    for name in ("model2", "model3"):
+        if name in first:
+            pipeline = Pipeline.from_run(first[name])
+            with torch.inference_mode():
+                x = pipeline.model_input(torch.from_numpy(np.ascontiguousarray(frames)))
+            inputs[f"{name}_input"] = x.permute(0, 2, 3, 1).clamp(0, 1).numpy()
+    return inputs

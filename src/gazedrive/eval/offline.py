@@ -1,0 +1,48 @@
+"""Offline evaluation: the paper's Table 1 metric (eq. 6) on the held-out test episodes.
+
+Each driver run is evaluated the way section 5.1 describes: the original frames go through
+the run's own pipeline (HUD mask → attention → multiplication → driver), and its actions
+are compared with the oracle's. MSE is reported per action and as their mean (eq. 6).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+
+from gazedrive.data.store import DatasetReader
+from gazedrive.models.pipeline import Pipeline
+
+ACTIONS = ("steer", "gas", "brake")
+
+
+def predict_episodes(
+    pipeline: Pipeline, reader: DatasetReader, episodes: Iterable[int], batch_size: int = 500
+) -> tuple[np.ndarray, np.ndarray]:
+    """(predicted, oracle) actions, each (N, 3), over the frames of ``episodes``."""
+    predicted, target = [], []
+    for index in episodes:
+        episode = reader.load_episode(index)
+        for start in range(0, len(episode.frames), batch_size):
+            predicted.append(pipeline.act(episode.frames[start : start + batch_size]))
+        target.append(episode.actions)
+    return np.concatenate(predicted), np.concatenate(target)
+
+
+def mse_table(predicted: np.ndarray, target: np.ndarray) -> dict[str, float]:
+    """Eq. 6: squared error per action, averaged over frames, and the mean of the three."""
+    per_action = ((predicted - target) ** 2).mean(axis=0)
+    row = {name: float(v) for name, v in zip(ACTIONS, per_action, strict=True)}
+    row["mean"] = float(per_action.mean())
+    return row
+
+
+def evaluate_run(
+    run: str | Path, reader: DatasetReader, episodes: Iterable[int]
+) -> dict[str, float]:
+    """Table 1 row of one driver run on the given (test) episodes."""
+    pipeline = Pipeline.from_run(run)
+    predicted, target = predict_episodes(pipeline, reader, list(episodes))
+    return {**mse_table(predicted, target), "frames": len(target)}

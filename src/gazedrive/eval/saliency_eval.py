@@ -1,0 +1,107 @@
+"""Saliency metrics of RoadSal and Net1 against the synced gaze, beside simple baselines.
+
+Ground truth per frame: the eq. 1 map made from the synced gaze point (the continuous map
+for CC, KLD and SIM) and the gaze pixel itself (the fixation for NSS and AUC-Judd). Frames
+without valid gaze are left out. Predictions are compared at the frame's resolution:
+RoadSal's 48×48 map is normalised and upsampled exactly as Model2 uses it, Net1's map is
+already full size. Baselines: a uniform map (no information), a centre prior (an isotropic
+Gaussian at the frame centre, σ = W/4) and the mean ground-truth map of the training frames
+(the dataset's own central bias).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from gazedrive.data.datasets import SalmapsReader
+from gazedrive.data.store import DatasetReader
+from gazedrive.eval.salmetrics import METRICS, all_metrics
+from gazedrive.models.io import WEIGHTS_FILE, load_model
+from gazedrive.models.pipeline import roadsal_attention
+from gazedrive.models.roadsal import RoadSal
+
+
+def attention_maps(
+    run: str | Path, frames: np.ndarray, hud_rows: int, batch_size: int = 256
+) -> np.ndarray:
+    """(N, H, W) attention in [0, 1] of a RoadSal or Net1 run for uint8 frames (N, H, W, 3)."""
+    model = load_model(Path(run) / WEIGHTS_FILE).eval()
+    height, width = frames.shape[1:3]
+    keep = torch.ones(1, 1, height, 1)
+    if hud_rows:
+        keep[..., height - hud_rows :, :] = 0.0
+    out = []
+    with torch.inference_mode():
+        for start in range(0, len(frames), batch_size):
+            x = torch.from_numpy(frames[start : start + batch_size]).permute(0, 3, 1, 2).float()
+            x = x * keep / 255.0
+            y = model(x)
+            if isinstance(model, RoadSal):
+                y = roadsal_attention(y, (height, width))
+            out.append(y[:, 0].float().numpy())
+    return np.concatenate(out)
+
+
+def centre_prior(height: int, width: int) -> np.ndarray:
+    rows, cols = np.mgrid[0:height, 0:width] + 0.5
+    sigma = width / 4
+    return np.exp(-((rows - height / 2) ** 2 + (cols - width / 2) ** 2) / (2 * sigma**2))
+
+
+def ground_truth(
+    reader: DatasetReader, salmaps: SalmapsReader, episodes: Iterable[int]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(frames, maps, fixations (row, col)) of the frames with valid gaze."""
+    frames, maps, fixations = [], [], []
+    for index in episodes:
+        sal = salmaps.load(index)
+        valid = np.asarray(sal.valid, dtype=bool)
+        if not valid.any():
+            continue
+        frames.append(reader.load_frames(index)[valid])
+        maps.append(sal.maps[valid].astype(np.float32))
+        gaze = sal.gaze[valid]
+        h, w = sal.maps.shape[1:]
+        rows = np.clip(np.floor(gaze[:, 1]), 0, h - 1).astype(int)
+        cols = np.clip(np.floor(gaze[:, 0]), 0, w - 1).astype(int)
+        fixations.append(np.stack([rows, cols], 1))
+    if not frames:
+        raise ValueError("no frame with valid gaze in the evaluated episodes")
+    return np.concatenate(frames), np.concatenate(maps), np.concatenate(fixations)
+
+
+def mean_training_map(salmaps: SalmapsReader, episodes: Iterable[int]) -> np.ndarray:
+    total, count = None, 0
+    for index in episodes:
+        sal = salmaps.load(index)
+        valid = np.asarray(sal.valid, dtype=bool)
+        if valid.any():
+            s = sal.maps[valid].astype(np.float64).sum(axis=0)
+            total = s if total is None else total + s
+            count += int(valid.sum())
+    if total is None:
+        raise ValueError("no training frame with valid gaze for the mean-map baseline")
+    return (total / count).astype(np.float32)
+
+
+def score_maps(predictions: np.ndarray, maps: np.ndarray, fixations: np.ndarray) -> dict:
+    """Mean of each metric over frames; ``predictions`` (N, H, W) or one (H, W) for all."""
+    sums = dict.fromkeys(METRICS, 0.0)
+    for i in range(len(maps)):
+        pred = predictions if predictions.ndim == 2 else predictions[i]
+        for name, value in all_metrics(pred, maps[i], fixations[i : i + 1]).items():
+            sums[name] += value
+    return {name: sums[name] / len(maps) for name in METRICS}
+
+
+def baseline_scores(maps: np.ndarray, fixations: np.ndarray, train_mean: np.ndarray) -> dict:
+    h, w = maps.shape[1:]
+    return {
+        "uniform": score_maps(np.ones((h, w), np.float32), maps, fixations),
+        "centre prior": score_maps(centre_prior(h, w), maps, fixations),
+        "mean training map": score_maps(train_mean, maps, fixations),
+    }

@@ -1,0 +1,74 @@
+"""Watch a trained driver drive: closed loop on one track, written as an animated GIF.
+
+Each GIF frame shows the raw camera frame beside the frame with the driver's attention map
+(RoadSal for Model2, Net1 for Model3) drawn over it in red, scaled up for viewing.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+from gazedrive.eval.closed_loop import DriveResult, drive
+from gazedrive.io import atomic_path
+from gazedrive.models.pipeline import Pipeline
+
+
+class RecordingPolicy:
+    """A pipeline that also keeps every frame and its attention map for the video."""
+
+    def __init__(self, pipeline: Pipeline, every: int) -> None:
+        self.pipeline, self.every, self.step = pipeline, every, 0
+        self.frames: list[np.ndarray] = []
+        self.maps: list[np.ndarray | None] = []
+
+    def reset(self, sim) -> None:
+        self.step = 0
+
+    def act(self, frame: np.ndarray) -> np.ndarray:
+        if self.step % self.every == 0:
+            self.frames.append(frame)
+            att = self.pipeline.attention_map(frame[None])
+            self.maps.append(None if att is None else att[0])
+        self.step += 1
+        return self.pipeline.act(frame)
+
+
+def compose(frame: np.ndarray, attention: np.ndarray | None, zoom: int = 3) -> np.ndarray:
+    """Frame and attention overlay side by side, uint8, each scaled up by ``zoom``."""
+    left = frame.astype(np.float32) / 255
+    right = left.copy()
+    if attention is not None:
+        a = np.clip(attention, 0, 1)[..., None] * 0.7
+        right = (1 - a) * right + a * np.array([1.0, 0.0, 0.0])
+    both = np.concatenate([left, np.ones((frame.shape[0], 2, 3)), right], axis=1)
+    both = np.kron(both, np.ones((zoom, zoom, 1)))
+    return (np.clip(both, 0, 1) * 255).astype(np.uint8)
+
+
+def watch(
+    run: str | Path,
+    seed: int,
+    max_steps: int = 1000,
+    video: str | Path | None = None,
+    every: int = 2,
+) -> DriveResult:
+    """Drive track ``seed`` with the run's pipeline; write a GIF to ``video`` if given."""
+    policy = RecordingPolicy(Pipeline.from_run(run), every if video else 10**9)
+    result = drive(policy, seed, max_steps)
+    if video:
+        images = [
+            Image.fromarray(compose(f, m)) for f, m in zip(policy.frames, policy.maps, strict=True)
+        ]
+        with atomic_path(Path(video)) as tmp:
+            images[0].save(
+                tmp,
+                format="GIF",
+                save_all=True,
+                append_images=images[1:],
+                duration=int(1000 * every / 50),
+                loop=0,
+            )
+    return result

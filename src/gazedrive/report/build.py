@@ -1,0 +1,247 @@
+"""`gazedrive report RUN_DIR`: report.md and a self-contained report.html with figures.
+
+Everything in it is computed: numbers from ``eval/results.json``, curves from each run's
+``metrics.jsonl``, attention pictures from ``eval/samples.npz``. The summary states what
+holds and what does not by the rule written beside it, not by hand.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+from pathlib import Path
+
+import numpy as np
+
+from gazedrive.errors import GazedriveError
+from gazedrive.io import atomic_write
+from gazedrive.report import plots
+from gazedrive.report.document import Document
+
+MODELS = ("Model1", "Model2", "Model3")
+
+
+def _ci(d: dict, digits: int = 5) -> str:
+    if d["n"] <= 1:
+        return f"{d['mean']:.{digits}f}"
+    return f"{d['mean']:.{digits}f} [{d['low']:.{digits}f}, {d['high']:.{digits}f}]"
+
+
+def _load(root: Path) -> tuple[dict, dict]:
+    path = root / "eval" / "results.json"
+    if not path.is_file():
+        raise GazedriveError(f"{path}: missing; run `gazedrive evaluate {root}` first")
+    results = json.loads(path.read_text())
+    samples_path = root / "eval" / "samples.npz"
+    samples = dict(np.load(samples_path, allow_pickle=False)) if samples_path.is_file() else {}
+    return results, samples
+
+
+def _curves(root: Path) -> dict[str, list[dict]]:
+    curves = {}
+    for folder in ("roadsal", "model1", "net1", "model2", "model3"):
+        path = root / "runs" / "seed_0" / folder / "metrics.jsonl"
+        if path.is_file():
+            curves[folder] = [json.loads(line) for line in path.read_text().splitlines() if line]
+    return curves
+
+
+def summary_lines(results: dict) -> list[str]:
+    """What holds and what does not, each by an explicit rule on the intervals."""
+    lines = []
+    table = results["offline"]["table"]
+    for name, d in results["offline"]["paired"].items():
+        other = name.split(" - ")[0]
+        verdict = (
+            "not tested: one seed gives no interval"
+            if d["n"] < 2
+            else "lower than Model1 (the interval excludes 0)"
+            if d["high"] < 0
+            else "higher than Model1 (the interval excludes 0)"
+            if d["low"] > 0
+            else "not distinguishable from Model1 (the interval contains 0)"
+        )
+        paper = (
+            "lower"
+            if results["paper_table1"][other] < results["paper_table1"]["Model1"]
+            else "higher"
+        )
+        lines.append(
+            f"Offline MSE of **{other}** is {verdict}: mean paired difference {d['mean']:+.5f} "
+            f"[{d['low']:+.5f}, {d['high']:+.5f}] over {d['n']} seed(s). The paper found it {paper}."
+        )
+    if table:
+        best = min(table, key=lambda m: table[m]["ci"]["mean"]["mean"])
+        lines.append(f"Lowest mean offline MSE here: **{best}** (paper: Model2).")
+    sal = results["saliency"]
+    for name, d in sal["models"].items():
+        beats = [b for b, v in sal["baselines"].items() if d["ci"]["NSS"]["mean"] > v["NSS"]]
+        listed = ", ".join(f"{b} {v['NSS']:.2f}" for b, v in sal["baselines"].items())
+        lines.append(
+            f"**{name}** NSS {d['ci']['NSS']['mean']:.2f}: above "
+            f"{', '.join(beats) if beats else 'none'} of the baselines ({listed})."
+        )
+    loop = results["closed_loop"]["drivers"]
+    if "Oracle" in loop:
+        ref = loop["Oracle"]["per_seed"][0]["lap_fraction"]
+        for name in MODELS:
+            if name in loop:
+                frac = loop[name]["ci"]["lap_fraction"]["mean"]
+                laps = loop[name]["ci"]["laps_finished"]["mean"]
+                lines.append(
+                    f"In closed loop **{name}** covers {frac:.0%} of a lap on average "
+                    f"(oracle {ref:.0%}) and finishes {laps:.0%} of the laps."
+                )
+    return lines
+
+
+def build_report(root: str | Path) -> Path:
+    root = Path(root)
+    results, samples = _load(root)
+    out = root / "report"
+    figures = out / "figures"
+    figures.mkdir(parents=True, exist_ok=True)
+    doc = Document("gazedrive reproduction report")
+    scale = {}
+    if (root / "reproduce.json").is_file():
+        scale = json.loads((root / "reproduce.json").read_text()).get("scale", {})
+    doc.paragraph(
+        f"Run folder `{root}`; scale `{scale.get('name', '?')}`, camera `{scale.get('camera', '?')}`; "
+        f"seeds {results['seeds']}; machine {platform.machine()}, {os.cpu_count()} cores. "
+        "Intervals are 95 % bootstrap intervals over training seeds."
+    )
+    doc.heading("Summary")
+    doc.bullets(summary_lines(results))
+
+    doc.heading("Table 1: offline MSE on held-out test tracks (eq. 6)")
+    table = results["offline"]["table"]
+    rows = []
+    for name in MODELS:
+        if name in table:
+            ci = table[name]["ci"]
+            rows.append(
+                [
+                    name,
+                    f"{results['paper_table1'][name]:.5f}",
+                    _ci(ci["mean"]),
+                    _ci(ci["steer"]),
+                    _ci(ci["gas"]),
+                    _ci(ci["brake"]),
+                ]
+            )
+    doc.table(["model", "paper (Deepdrive)", "ours: mean", "steer", "gas", "brake"], rows)
+    doc.paragraph(
+        f"Test episodes {results['offline']['test_episodes']}. The paper's numbers come from "
+        "Deepdrive and are not comparable in absolute terms; the ordering is what can be compared."
+    )
+    paired = results["offline"]["paired"]
+    if paired:
+        doc.table(["paired difference", "mean [95 % CI]"], [[k, _ci(v)] for k, v in paired.items()])
+    if table:
+        doc.figure(
+            plots.bars_with_ci(
+                figures / "mse.png",
+                {m: table[m]["ci"]["mean"] for m in table},
+                "Offline MSE (mean of steer, gas, brake)",
+                "MSE",
+            ),
+            "Offline MSE per model, 95 % CI over seeds.",
+        )
+
+    sal = results["saliency"]
+    doc.heading("Saliency metrics on held-out frames with gaze")
+    metrics = ["NSS", "CC", "KLD", "SIM", "AUC-Judd"]
+    rows = [
+        [name, *[_ci(d["ci"][m], 3) for m in metrics], _ci(d["ci"]["kept_fraction"], 3)]
+        for name, d in sal["models"].items()
+    ]
+    rows += [[name, *[f"{v[m]:.3f}" for m in metrics], "—"] for name, v in sal["baselines"].items()]
+    doc.table(["map", *metrics, "pixels kept (> 0.5)"], rows)
+    doc.paragraph(f"{sal['frames']} frames. Higher is better for all but KLD.")
+
+    loop = results["closed_loop"]["drivers"]
+    doc.heading("Closed-loop driving on held-out tracks")
+    rows = []
+    for name, d in sorted(loop.items(), key=lambda kv: kv[0] != "Oracle"):
+        if name == "Oracle":
+            r = d["per_seed"][0]
+            rows.append(
+                [
+                    name,
+                    f"{r['reward']:.1f}",
+                    f"{r['lap_fraction']:.3f}",
+                    f"{r['off_road_fraction']:.3f}",
+                    f"{r['laps_finished']:.2f}",
+                ]
+            )
+        else:
+            ci = d["ci"]
+            rows.append(
+                [
+                    name,
+                    _ci(ci["reward"], 1),
+                    _ci(ci["lap_fraction"], 3),
+                    _ci(ci["off_road_fraction"], 3),
+                    _ci(ci["laps_finished"], 2),
+                ]
+            )
+    doc.table(["driver", "reward", "lap fraction", "time off road", "laps finished"], rows)
+    doc.paragraph(
+        f"Track seeds {results['closed_loop']['track_seeds']}, at most "
+        f"{results['closed_loop']['max_steps']} steps each."
+    )
+    bars = {n: d["ci"]["lap_fraction"] for n, d in loop.items() if n != "Oracle"}
+    if bars:
+        ref = loop.get("Oracle", {}).get("per_seed", [{}])[0].get("lap_fraction")
+        if ref is not None:
+            bars = {"Oracle": {"mean": ref, "low": ref, "high": ref}, **bars}
+        doc.figure(
+            plots.bars_with_ci(
+                figures / "closed_loop.png",
+                bars,
+                "Closed loop: fraction of the lap driven",
+                "lap fraction",
+            ),
+            "Fraction of the lap's tiles visited, 95 % CI over seeds.",
+        )
+
+    curves = _curves(root)
+    if curves:
+        doc.heading("Training curves (seed 0)")
+        doc.figure(
+            plots.training_curves(figures / "training.png", curves),
+            "Loss per epoch: cosine loss (RoadSal), action MSE (drivers), eq. 5 (Net1).",
+        )
+
+    if samples:
+        doc.heading("What the models look at")
+        frames = samples["frames"].astype(np.float32) / 255.0
+        columns = {
+            "frame": list(frames),
+            "gaze (eq. 1)": [
+                plots.overlay(f, m)
+                for f, m in zip(samples["frames"], samples["gaze_maps"], strict=True)
+            ],
+        }
+        for key, title in (("roadsal", "RoadSal"), ("net1", "Net1")):
+            if key in samples:
+                columns[title] = [
+                    plots.overlay(f, m)
+                    for f, m in zip(samples["frames"], samples[key], strict=True)
+                ]
+        for key, title in (("model2_input", "Model2 input"), ("model3_input", "Model3 input")):
+            if key in samples:
+                columns[title] = list(samples[key])
+        doc.figure(
+            plots.attention_grid(
+                figures / "attention.png",
+                columns,
+                "Held-out frames, attention maps and saliency-multiplied inputs",
+            ),
+            "Like the paper's Figures 3 and 11: gaze map, predicted maps, and what Model2/3 see.",
+        )
+
+    atomic_write(out / "report.md", lambda p: p.write_text(doc.markdown(out)))
+    atomic_write(out / "report.html", lambda p: p.write_text(doc.html()))
+    return out / "report.html"

@@ -1,0 +1,134 @@
+"""collect → gaze synth → sync → salmaps → train (per seed) → evaluate → report.
+
+Layout of a reproduction folder::
+
+    OUT/data/                 the dataset (episodes, gaze, sync, salmaps)
+    OUT/runs/seed_<s>/        roadsal, model1 (= Net2), net1, model2, model3
+    OUT/eval/                 results.json, samples.npz
+    OUT/report/               report.md, report.html, figures/
+    OUT/stages/               one marker per finished stage (what makes reruns resume)
+    OUT/reproduce.json        the resolved scale, written first
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from gazedrive import constants as K
+from gazedrive.io import write_json
+from gazedrive.reproduce.scales import Scale
+from gazedrive.reproduce.stages import Stage, run_stages
+
+# The five runs of one seed, in training order: (folder, task, options, upstream runs).
+RUNS = (
+    ("roadsal", "roadsal", {}, {}),
+    ("model1", "driver", {"input": "raw"}, {}),
+    ("net1", "autotasksal", {}, {"net2": "model1"}),
+    ("model2", "driver", {"input": "roadsal"}, {"roadsal": "roadsal"}),
+    ("model3", "driver", {"input": "autotasksal"}, {"net1": "net1"}),
+)
+
+
+def _collect(scale: Scale, data: Path) -> None:
+    from gazedrive.sim.collect import CollectConfig, collect
+
+    config = CollectConfig(
+        episodes=scale.episodes, max_steps=scale.max_steps, noise=scale.noise, camera=scale.camera
+    )
+    resume = (data / K.META_DIR / K.INFO_FILE).is_file()
+    collect(config, data, workers=scale.workers, resume=resume, overwrite=False)
+
+
+def _gaze(data: Path) -> None:
+    from gazedrive.gaze.synthetic import SynthGazeConfig, synth_dataset
+
+    synth_dataset(data, SynthGazeConfig(), overwrite=True)
+
+
+def _sync(data: Path) -> None:
+    from gazedrive.gaze.sync import SyncConfig, sync_dataset
+
+    sync_dataset(data, SyncConfig())
+
+
+def _salmaps(data: Path) -> None:
+    from gazedrive.gaze.saliency import SaliencyConfig, salmaps_dataset
+
+    salmaps_dataset(data, SaliencyConfig())
+
+
+def _train(
+    scale: Scale, data: Path, seed_dir: Path, folder: str, task: str, options: dict, upstream: dict
+) -> None:
+    from gazedrive.train.checkpoint import has_checkpoint
+    from gazedrive.train.config import resolve_config
+    from gazedrive.train.loop import fit
+
+    epochs = {
+        "roadsal": scale.roadsal_epochs,
+        "driver": scale.driver_epochs,
+        "autotasksal": scale.net1_epochs,
+    }[task]
+    batch = {"roadsal": scale.roadsal_batch}.get(task, scale.driver_batch)
+    links = {key: str(seed_dir / run) for key, run in upstream.items()}
+    seed = int(seed_dir.name.split("_")[1])
+    config = resolve_config(
+        task, str(data), epochs=epochs, batch_size=batch, seed=seed, **options, **links
+    )
+    run = seed_dir / folder
+    resume = has_checkpoint(run)
+    fit(config, run, resume=resume, overwrite=run.exists() and not resume)
+
+
+def _evaluate(scale: Scale, out: Path) -> None:
+    from gazedrive.eval.evaluate import EvaluateConfig, evaluate_all
+
+    evaluate_all(
+        out,
+        EvaluateConfig(
+            closed_loop_tracks=scale.closed_loop_tracks,
+            closed_loop_steps=scale.closed_loop_steps,
+            workers=scale.workers,
+        ),
+    )
+
+
+def _report(out: Path) -> None:
+    from gazedrive.report.build import build_report
+
+    build_report(out)
+
+
+def build_stages(scale: Scale, out: Path) -> list[Stage]:
+    data = out / "data"
+    base = scale.to_dict()
+    stages = [
+        Stage("collect", lambda: _collect(scale, data), base),
+        Stage("gaze synth", lambda: _gaze(data), base),
+        Stage("sync", lambda: _sync(data), base),
+        Stage("salmaps", lambda: _salmaps(data), base),
+    ]
+    for seed in range(scale.seeds):
+        seed_dir = out / "runs" / f"seed_{seed}"
+        for folder, task, options, upstream in RUNS:
+
+            def run(
+                seed_dir=seed_dir, folder=folder, task=task, options=options, upstream=upstream
+            ):
+                _train(scale, data, seed_dir, folder, task, options, upstream)
+
+            stages.append(Stage(f"train {folder} seed {seed}", run, {**base, "seed": seed}))
+    stages.append(Stage("evaluate", lambda: _evaluate(scale, out), base))
+    stages.append(Stage("report", lambda: _report(out), base))
+    return stages
+
+
+def reproduce(scale: Scale, out: str | Path, stream=sys.stderr) -> dict[str, dict]:
+    """Run every stage not yet complete; return seconds per stage (also in OUT/timings.json)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "reproduce.json", {"scale": scale.to_dict()})
+    timings = run_stages(build_stages(scale, out), out, stream=stream)
+    write_json(out / "timings.json", timings)
+    return timings

@@ -1,0 +1,96 @@
+"""The sizes of a reproduction: `test` (seconds, for CI), `quick` (minutes), `default`, `paper`.
+
+`paper` uses the paper's sizes where it gives them: about 28,000 saliency frames (frames with
+gaze plus central-bias crops) and RoadSal's batch of 300. The paper gives no epochs, driver
+hyper-parameters or seed counts; ours are in the table and in `gazedrive train --help`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from gazedrive.config import StageConfig
+
+
+@dataclass(frozen=True)
+class Scale(StageConfig):
+    name: str
+    episodes: int  # every fifth is a held-out test track
+    max_steps: int
+    noise: float  # steering perturbation while recording, for recoveries
+    seeds: int  # training seeds per model
+    roadsal_epochs: int
+    roadsal_batch: int
+    driver_epochs: int
+    driver_batch: int
+    net1_epochs: int
+    closed_loop_tracks: int
+    closed_loop_steps: int
+    camera: str = "top"
+    workers: int = 2
+
+    def __post_init__(self) -> None:
+        if self.episodes < 5:
+            raise ValueError("a reproduction needs ≥ 5 episodes (one is the test track)")
+        if self.seeds < 1:
+            raise ValueError("seeds must be ≥ 1")
+
+
+SCALES = {
+    "test": Scale(
+        "test",
+        episodes=5,
+        max_steps=60,
+        noise=0.2,
+        seeds=1,
+        roadsal_epochs=1,
+        roadsal_batch=32,
+        driver_epochs=1,
+        driver_batch=32,
+        net1_epochs=1,
+        closed_loop_tracks=1,
+        closed_loop_steps=40,
+    ),
+    "quick": Scale(
+        "quick",
+        episodes=10,
+        max_steps=400,
+        noise=0.2,
+        seeds=2,
+        roadsal_epochs=4,
+        roadsal_batch=100,
+        driver_epochs=4,
+        driver_batch=64,
+        net1_epochs=2,
+        closed_loop_tracks=2,
+        closed_loop_steps=400,
+    ),
+    "default": Scale(
+        "default",
+        episodes=30,
+        max_steps=1000,
+        noise=0.2,
+        seeds=5,
+        roadsal_epochs=10,
+        roadsal_batch=300,
+        driver_epochs=8,
+        driver_batch=64,
+        net1_epochs=3,
+        closed_loop_tracks=5,
+        closed_loop_steps=1000,
+    ),
+    "paper": Scale(
+        "paper",
+        episodes=40,
+        max_steps=1000,
+        noise=0.2,
+        seeds=5,
+        roadsal_epochs=30,
+        roadsal_batch=300,
+        driver_epochs=20,
+        driver_batch=64,
+        net1_epochs=10,
+        closed_loop_tracks=10,
+        closed_loop_steps=1000,
+    ),
+}

@@ -1,0 +1,162 @@
+"""TrainConfig: every option of `gazedrive train`, resolved and saved as the run's config.json.
+
+Defaults differ by task. RoadSal gets the paper's values (section 2.3): SGD, lr 1e-3,
+momentum 0.9, Keras decay 0.005, batch 300. The paper gives no hyper-parameters for the
+drivers or Net1; all three drivers (Model1/2/3) share ours: Adam, lr 1e-3, batch 64; Net1
+trains with Adam, lr 3e-3, batch 64.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+
+from gazedrive.config import StageConfig
+from gazedrive.models.losses import LOSS1_KINDS
+from gazedrive.models.pipeline import INPUT_KINDS
+from gazedrive.train.schedules import OPTIMIZERS
+
+TASKS = ("roadsal", "driver", "autotasksal")
+PRECISIONS = ("auto", "fp32", "bf16")
+
+TASK_DEFAULTS: dict[str, dict[str, Any]] = {
+    "roadsal": {
+        "epochs": 20,
+        "batch_size": 300,
+        "optimizer": "keras_sgd",
+        "lr": 1e-3,
+        "momentum": 0.9,
+        "decay": 0.005,
+    },
+    "driver": {
+        "epochs": 20,
+        "batch_size": 64,
+        "optimizer": "adam",
+        "lr": 1e-3,
+        "momentum": 0.0,
+        "decay": 0.0,
+    },
+    "autotasksal": {
+        "epochs": 10,
+        "batch_size": 64,
+        "optimizer": "adam",
+        # Net1 moves its attention from "keep all" towards the pixels Net2 needs; at 1e-3 Adam
+        # needs thousands of steps to move the output bias, which small datasets do not have.
+        "lr": 3e-3,
+        "momentum": 0.0,
+        "decay": 0.0,
+    },
+}
+
+# Where `--precision auto` trains in bf16 (with fp32 master weights) on a CPU with native
+# bf16: the tasks whose validation loss matched fp32 in benchmarks/train.py and that ran
+# faster. The driver and Net1 are small enough that bf16 buys little; see train_readme.
+BF16_AUTO_TASKS = ("roadsal",)
+
+# λ1, λ2 of eq. 5, chosen by the sweep in benchmarks/lambda_sweep.py (see train_readme).
+DEFAULT_LAMBDA1 = 0.1
+DEFAULT_LAMBDA2 = 1.0
+
+
+@dataclass(frozen=True)
+class TrainConfig(StageConfig):
+    task: str
+    data: str
+    input: str = "raw"  # driver: raw (Model1) | roadsal (Model2) | autotasksal (Model3)
+    roadsal: str | None = None  # RoadSal run folder, for --input roadsal
+    net1: str | None = None  # AutoTaskSal run folder, for --input autotasksal
+    net2: str | None = None  # trained Model1 run folder, for task autotasksal
+    salmaps: str | None = None  # salmaps/<hash> to read (RoadSal); resolved to the hash used
+    epochs: int = 20
+    batch_size: int = 64
+    optimizer: str = "adam"
+    lr: float = 1e-3
+    momentum: float = 0.0
+    decay: float = 0.0
+    seed: int = 0
+    val_fraction: float = 0.2
+    split_seed: int = 0
+    precision: str = "fp32"  # resolved: fp32 | bf16
+    channels_last: bool = True
+    threads: int = 0  # resolved torch thread count
+    include_aug: bool = True  # RoadSal: add the central-bias crops of the fit episodes
+    lambda1: float = DEFAULT_LAMBDA1
+    lambda2: float = DEFAULT_LAMBDA2
+    loss1: str = "mean"  # eq. 3 ("mean") or the text's "mean_square"
+    eval_batch_size: int = 500
+    world_size: int = 1
+
+    def __post_init__(self) -> None:
+        checks = [
+            (self.task in TASKS, f"task must be one of {', '.join(TASKS)}, got {self.task!r}"),
+            (
+                self.input in INPUT_KINDS,
+                f"input must be one of {', '.join(INPUT_KINDS)}, got {self.input!r}",
+            ),
+            (self.optimizer in OPTIMIZERS, f"optimizer must be one of {', '.join(OPTIMIZERS)}"),
+            (self.precision in PRECISIONS, f"precision must be one of {', '.join(PRECISIONS)}"),
+            (self.loss1 in LOSS1_KINDS, f"loss1 must be one of {', '.join(LOSS1_KINDS)}"),
+            (self.epochs >= 1, f"epochs must be ≥ 1, got {self.epochs}"),
+            (self.batch_size >= 1, f"batch_size must be ≥ 1, got {self.batch_size}"),
+            (self.eval_batch_size >= 1, "eval_batch_size must be ≥ 1"),
+            (math.isfinite(self.lr) and self.lr > 0, f"lr must be > 0, got {self.lr}"),
+            (0 <= self.momentum < 1, f"momentum must be in [0, 1), got {self.momentum}"),
+            (self.decay >= 0, f"decay must be ≥ 0, got {self.decay}"),
+            (0 < self.val_fraction < 1, f"val_fraction must be in (0, 1), got {self.val_fraction}"),
+            (self.lambda1 >= 0 and self.lambda2 > 0, "need lambda1 ≥ 0 and lambda2 > 0"),
+            (
+                self.optimizer == "keras_sgd" or self.decay == 0,
+                "decay applies to optimizer keras_sgd only",
+            ),
+        ]
+        for ok, message in checks:
+            if not ok:
+                raise ValueError(message)
+        if self.task == "driver" and self.input == "roadsal" and not self.roadsal:
+            raise ValueError(
+                "--input roadsal needs --roadsal RUN (a `gazedrive train roadsal` run)"
+            )
+        if self.task == "driver" and self.input == "autotasksal" and not self.net1:
+            raise ValueError(
+                "--input autotasksal needs --net1 RUN (a `gazedrive train autotasksal` run)"
+            )
+        if self.task == "autotasksal" and not self.net2:
+            raise ValueError(
+                "autotasksal needs --net2 RUN (a trained Model1: `train driver --input raw`)"
+            )
+
+
+def resolve_config(task: str, data: str, **options: Any) -> TrainConfig:
+    """Fill options left as None with the task's defaults; resolve precision and threads."""
+    if task not in TASK_DEFAULTS:
+        raise ValueError(f"task must be one of {', '.join(TASKS)}, got {task!r}")
+    given = {k: v for k, v in options.items() if v is not None}
+    names = {f.name for f in dataclasses.fields(TrainConfig)}
+    unknown = sorted(set(given) - names)
+    if unknown:
+        raise ValueError(f"unknown training option(s): {', '.join(unknown)}")
+    values = {**TASK_DEFAULTS[task], **given, "task": task, "data": str(data)}
+    device = "cuda" if torch.cuda.is_available() else "cpu"
+    values["precision"] = resolve_precision(task, values.get("precision", "auto"), device)
+    values["threads"] = int(values.get("threads") or torch.get_num_threads())
+    return TrainConfig(**values)
+
+
+def bf16_supported(device: str = "cpu") -> bool:
+    if device == "cuda":
+        return torch.cuda.is_available() and torch.cuda.is_bf16_supported()
+    return bool(
+        torch.backends.mkldnn.is_available() and torch.ops.mkldnn._is_mkldnn_bf16_supported()
+    )
+
+
+def resolve_precision(task: str, precision: str, device: str = "cpu") -> str:
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+    if precision == "auto":
+        return "bf16" if task in BF16_AUTO_TASKS and bf16_supported(device) else "fp32"
+    return precision

@@ -1,0 +1,205 @@
+"""The three things `gazedrive train` can fit: RoadSal, a driver (Model1/2/3), Net1.
+
+A task loads its fit / validation tensors, builds the module to train, and defines
+``per_sample(model, batch)``: a dict of per-sample values whose ``"loss"`` entry is the
+training objective (its batch mean is the paper's loss). The loop turns it into gradients,
+validation means and metrics; the task also names the model saved as the run's weights.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from gazedrive.data import datasets as D
+from gazedrive.data.store import DatasetReader
+from gazedrive.errors import GazedriveError
+from gazedrive.models.autotasksal import AutoTaskSal, Net1, attention_from_logits
+from gazedrive.models.driver import Driver
+from gazedrive.models.io import ATTENTION_FILE, WEIGHTS_FILE, load_model, save_model
+from gazedrive.models.pipeline import attention_input, frames_to_input, roadsal_attention
+from gazedrive.models.roadsal import RoadSal
+from gazedrive.sim.env import hud_rows
+from gazedrive.train.config import TrainConfig
+
+
+def model_input(frames: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
+    x = frames_to_input(frames)
+    return x if dtype == torch.float32 else x.to(dtype)
+
+
+class Task:
+    """Shared plumbing; subclasses set ``module``, ``saved``, ``fit_data``, ``val_data``."""
+
+    module: nn.Module  # what the optimizer trains (may hold frozen parts)
+    saved: nn.Module  # what weights.safetensors holds
+    fit_data: dict[str, torch.Tensor]
+    val_data: dict[str, torch.Tensor]
+    resolved: dict[str, Any]  # config values the task resolved (e.g. the salmaps hash)
+    metric_keys: tuple[str, ...] = ("loss",)  # the keys per_sample returns
+
+    def per_sample(
+        self, model: nn.Module, batch: dict[str, torch.Tensor], dtype: torch.dtype
+    ) -> dict[str, torch.Tensor]:
+        raise NotImplementedError
+
+    def write_extra_files(self, run: Path) -> None:
+        """Files beside the weights that the run needs at inference time."""
+
+    def constants(self) -> dict[str, float]:
+        """Fixed reference numbers logged with every epoch's metrics."""
+        return {}
+
+
+class RoadSalTask(Task):
+    def __init__(self, config: TrainConfig, progress: bool = False) -> None:
+        reader = DatasetReader(config.data)
+        salmaps = D.SalmapsReader(reader.root, config.salmaps)
+        fit, val = D.split_episodes(reader, config.val_fraction, config.split_seed)
+        self.episodes = {"fit": fit, "val": val}
+        size = RoadSal().config.output_size
+        self.fit_data = D.load_saliency(reader, salmaps, fit, size, config.include_aug, progress)
+        self.val_data = D.load_saliency(reader, salmaps, val, size, False, progress)
+        torch.manual_seed(config.seed)
+        self.module = self.saved = RoadSal()
+        self.resolved = {"salmaps": salmaps.hash}
+
+    def per_sample(self, model, batch, dtype):
+        predicted = model(model_input(batch["frames"], dtype)).float().flatten(1)
+        target = batch["targets"].flatten(1)
+        cosine = (predicted * target).sum(1) / (
+            predicted.norm(dim=1) * target.norm(dim=1)
+        ).clamp_min(1e-8)
+        return {"loss": -cosine}  # eq. 2 per map
+
+
+class DriverTask(Task):
+    def __init__(self, config: TrainConfig, progress: bool = False) -> None:
+        reader = DatasetReader(config.data)
+        fit, val = D.split_episodes(reader, config.val_fraction, config.split_seed)
+        self.episodes = {"fit": fit, "val": val}
+        self.fit_data = D.load_driving(reader, fit, progress)
+        self.val_data = D.load_driving(reader, val, progress)
+        self.kind = config.input
+        self.attention: nn.Module | None = None
+        self.resolved: dict[str, Any] = {}
+        if self.kind != "raw":
+            source = Path(config.roadsal if self.kind == "roadsal" else config.net1)
+            expected = RoadSal if self.kind == "roadsal" else Net1
+            self.attention = load_model(source / WEIGHTS_FILE)
+            if not isinstance(self.attention, expected):
+                raise GazedriveError(
+                    f"{source / WEIGHTS_FILE}: holds a {type(self.attention).__name__}; "
+                    f"--input {self.kind} needs a {expected.__name__} run"
+                )
+            for data in (self.fit_data, self.val_data):
+                data["attn"] = precompute_attention(
+                    self.attention, data["frames"], config.eval_batch_size
+                )
+        torch.manual_seed(config.seed)
+        self.module = self.saved = Driver()
+
+    metric_keys = ("loss", "mse_steer", "mse_gas", "mse_brake")
+
+    def per_sample(self, model, batch, dtype):
+        predicted = model(driver_input(batch, self.kind).to(dtype)).float()
+        sq = (predicted - batch["actions"]).pow(2)
+        return {
+            "loss": sq.mean(1),
+            "mse_steer": sq[:, 0],
+            "mse_gas": sq[:, 1],
+            "mse_brake": sq[:, 2],
+        }
+
+    def write_extra_files(self, run: Path) -> None:
+        if self.attention is not None:
+            save_model(run / ATTENTION_FILE, self.attention, {"input": self.kind})
+
+
+def driver_input(batch: dict[str, torch.Tensor], kind: str) -> torch.Tensor:
+    """The driver's fp32 input for a batch (uint8 ``frames``, HUD zeroed, and for Model2/3
+    the precomputed low-resolution ``attn``): the same transforms as the Pipeline."""
+    x = frames_to_input(batch["frames"])
+    if kind == "roadsal":
+        x = attention_input(x, roadsal_attention(batch["attn"], x.shape[-2:]))
+    elif kind == "autotasksal":
+        x = attention_input(x, attention_from_logits(batch["attn"], x.shape[-2:]))
+    return x
+
+
+@torch.inference_mode()
+def precompute_attention(model: nn.Module, frames: torch.Tensor, batch_size: int) -> torch.Tensor:
+    """Low-resolution attention for every frame, once: RoadSal's raw 48×48 output or Net1's
+    logits; :func:`driver_input` finishes them per batch exactly as the Pipeline does."""
+    model = model.eval()
+    outputs = []
+    for start in range(0, len(frames), batch_size):
+        x = frames_to_input(frames[start : start + batch_size])
+        outputs.append(model.logits(x) if isinstance(model, Net1) else model(x))
+    return torch.cat(outputs) if outputs else torch.zeros(0)
+
+
+class AutoTaskSalTask(Task):
+    def __init__(self, config: TrainConfig, progress: bool = False) -> None:
+        reader = DatasetReader(config.data)
+        fit, val = D.split_episodes(reader, config.val_fraction, config.split_seed)
+        self.episodes = {"fit": fit, "val": val}
+        self.fit_data = D.load_driving(reader, fit, progress)
+        self.val_data = D.load_driving(reader, val, progress)
+        source = Path(config.net2)
+        net2 = load_model(source / WEIGHTS_FILE)
+        if not isinstance(net2, Driver):
+            raise GazedriveError(
+                f"{source / WEIGHTS_FILE}: holds a {type(net2).__name__}; --net2 needs a driver run"
+            )
+        torch.manual_seed(config.seed)
+        self.module = AutoTaskSal(Net1(), net2)
+        self.saved = self.module.net1
+        self.lambda1, self.lambda2, self.loss1 = config.lambda1, config.lambda2, config.loss1
+        height = self.fit_data["frames"].shape[1]
+        self.visible_rows = height - hud_rows(height)
+        self.resolved = {}
+        self._net2_raw_mse = raw_mse(net2, self.val_data, config.eval_batch_size)
+
+    def per_sample(self, model, batch, dtype):
+        x = model_input(batch["frames"], dtype)
+        attention, predicted = model(x)
+        attention = attention.float()
+        loss1 = (attention if self.loss1 == "mean" else attention.pow(2)).mean((1, 2, 3))
+        loss2 = (predicted.float() - batch["actions"]).pow(2).mean(1)
+        kept = (attention[:, :, : self.visible_rows] > 0.5).float().mean((1, 2, 3))
+        return {
+            "loss": self.lambda1 * loss1 + self.lambda2 * loss2,
+            "loss1": loss1,
+            "loss2": loss2,
+            "kept": kept,
+        }
+
+    metric_keys = ("loss", "loss1", "loss2", "kept")
+
+    def constants(self) -> dict[str, float]:
+        return {"net2_raw_mse": self._net2_raw_mse}
+
+    def write_extra_files(self, run: Path) -> None:
+        save_model(run / "net2.safetensors", self.module.net2, {"role": "frozen Net2"})
+
+
+@torch.inference_mode()
+def raw_mse(driver: nn.Module, data: dict[str, torch.Tensor], batch_size: int) -> float:
+    """Net2's (Model1's) action MSE on raw frames: the reference LOSS2 is compared with."""
+    total, n = 0.0, 0
+    for start in range(0, D.data_size(data), batch_size):
+        x = frames_to_input(data["frames"][start : start + batch_size])
+        sq = (driver(x) - data["actions"][start : start + batch_size]).pow(2).mean(1)
+        total, n = total + float(sq.sum()), n + len(sq)
+    return total / max(n, 1)
+
+
+def make_task(config: TrainConfig, progress: bool = False) -> Task:
+    cls = {"roadsal": RoadSalTask, "driver": DriverTask, "autotasksal": AutoTaskSalTask}[
+        config.task
+    ]
+    return cls(config, progress)

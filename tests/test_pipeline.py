@@ -1,0 +1,86 @@
+"""Frame → action pipelines for Model1/2/3 loaded from run folders, and their ONNX export."""
+
+from __future__ import annotations
+
+import numpy as np
+import onnxruntime as ort
+import pytest
+import torch
+
+from gazedrive.cli import main as cli_main
+from gazedrive.data.store import DatasetReader
+from gazedrive.errors import GazedriveError
+from gazedrive.models.pipeline import Pipeline, fast_pipeline
+from gazedrive.train.tasks import driver_input, precompute_attention
+from test_train_support import salmaps_dataset, trained
+
+
+@pytest.fixture(scope="module")
+def data(tiny_dataset, tmp_path_factory):
+    return salmaps_dataset(tiny_dataset, tmp_path_factory)
+
+
+@pytest.fixture(scope="module")
+def raw_frames(data):
+    """Frames as rendered (HUD included) from the held-out test episode."""
+    return DatasetReader(data).load_frames(4)[::10].copy()
+
+
+@pytest.mark.parametrize(
+    "name,kind", [("model1", "raw"), ("model2", "roadsal"), ("model3", "autotasksal")]
+)
+def test_pipeline_sees_exactly_what_the_driver_was_trained_on(
+    data, tmp_path_factory, raw_frames, name, kind
+):
+    run = trained(name, data, tmp_path_factory)
+    pipeline = Pipeline.from_run(run)
+    assert pipeline.kind == kind
+    batch = {"frames": torch.from_numpy(raw_frames.copy())}
+    batch["frames"][:, -12:] = 0  # the dataset loader zeroes the HUD rows (mask_hud)
+    if pipeline.attention is not None:
+        batch["attn"] = precompute_attention(pipeline.attention, batch["frames"], 64)
+    with torch.no_grad():
+        trained_input = driver_input(batch, kind)  # the training-side transform
+        inference_input = pipeline.model_input(torch.from_numpy(raw_frames))
+    assert torch.allclose(trained_input, inference_input, atol=1e-6, rtol=0)
+    actions = pipeline.act(raw_frames)
+    assert actions.shape == (len(raw_frames), 3) and actions.dtype == np.float32
+    assert (
+        np.all(actions[:, 0] >= -1) and np.all(actions[:, 0] <= 1) and np.all(actions[:, 1:] >= 0)
+    )
+    assert pipeline.act(raw_frames[0]).shape == (3,)
+
+
+def test_the_hud_never_reaches_the_models(data, tmp_path_factory, raw_frames):
+    pipeline = Pipeline.from_run(trained("model2", data, tmp_path_factory))
+    scribbled = raw_frames.copy()
+    scribbled[:, -12:] = np.random.default_rng(0).integers(
+        0, 256, scribbled[:, -12:].shape, dtype=np.uint8
+    )
+    assert np.array_equal(pipeline.act(scribbled), pipeline.act(raw_frames))
+    assert not np.array_equal(scribbled, raw_frames)
+
+
+@pytest.mark.parametrize("name", ["model2", "model3"])
+def test_onnx_export_matches_pytorch(data, tmp_path_factory, tmp_path, raw_frames, name, capsys):
+    run = trained(name, data, tmp_path_factory)
+    out = tmp_path / f"{name}.onnx"
+    assert cli_main(["export", str(run), "--out", str(out)]) == 0
+    assert "max |ONNX − PyTorch|" in capsys.readouterr().out
+    session = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+    got = session.run(None, {"frames": raw_frames})[0]
+    assert np.abs(got - Pipeline.from_run(run).act(raw_frames)).max() <= 1e-4
+
+
+def test_fast_pipeline_stays_close_to_fp32(data, tmp_path_factory, raw_frames):
+    pipeline = Pipeline.from_run(trained("model2", data, tmp_path_factory))
+    fast = fast_pipeline(pipeline)
+    diff = np.abs(fast.act(raw_frames) - pipeline.act(raw_frames)).max()
+    assert diff < 0.05
+
+
+def test_pipeline_needs_a_driver_run(data, tmp_path_factory, tmp_path):
+    with pytest.raises(GazedriveError, match="task is 'roadsal'"):
+        Pipeline.from_run(trained("roadsal", data, tmp_path_factory))
+    with pytest.raises(GazedriveError, match=r"missing config\.json"):
+        Pipeline.from_run(tmp_path)

@@ -1,0 +1,46 @@
+"""End to end: `gazedrive reproduce --scale test` drives every stage on a tiny configuration."""
+
+from __future__ import annotations
+
+import json
+import math
+
+from gazedrive.cli import main
+
+
+def _finite_numbers(obj) -> list[float]:
+    if isinstance(obj, dict):
+        return [x for v in obj.values() for x in _finite_numbers(v)]
+    if isinstance(obj, list):
+        return [x for v in obj for x in _finite_numbers(v)]
+    if isinstance(obj, float):
+        return [obj]
+    return []
+
+
+def test_reproduce_test_scale_runs_every_stage_and_resumes(tmp_path, capsys):
+    out = tmp_path / "repro"
+    assert main(["reproduce", "--scale", "test", "--out", str(out)]) == 0
+    results = json.loads((out / "eval" / "results.json").read_text())
+    assert set(results["offline"]["table"]) == {"Model1", "Model2", "Model3"}
+    assert set(results["saliency"]["models"]) == {"RoadSal", "Net1"}
+    assert {"Oracle", "Model1", "Model2", "Model3"} <= set(results["closed_loop"]["drivers"])
+    numbers = _finite_numbers(results)
+    assert numbers and all(math.isfinite(x) for x in numbers)
+    report = (out / "report" / "report.md").read_text()
+    for section in ("Table 1", "Saliency metrics", "Closed-loop", "Training curves", "look at"):
+        assert section in report
+    for figure in ("mse.png", "closed_loop.png", "training.png", "attention.png"):
+        assert (out / "report" / "figures" / figure).stat().st_size > 1000
+    html = (out / "report" / "report.html").read_text()
+    assert html.count("data:image/png;base64,") == 4
+    # Table 1's numbers in the report are the computed ones.
+    m1 = results["offline"]["table"]["Model1"]["ci"]["mean"]["mean"]
+    assert f"{m1:.5f}" in report
+    # A second run finds every stage complete and redoes nothing.
+    capsys.readouterr()
+    assert main(["reproduce", "--scale", "test", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert err.count("skipped (complete") == 11 and "running" not in err
+    timings = json.loads((out / "timings.json").read_text())
+    assert all(t["skipped"] for t in timings.values())
