@@ -65,18 +65,20 @@ SCALES = {
         closed_loop_tracks=2,
         closed_loop_steps=400,
     ),
+    # Sized to run in under an hour on 2 CPU cores with 5 seeds. RoadSal's batch is 100, not
+    # the paper's 300: with ~6,000 training maps, batch 300 gives too few SGD steps to learn.
     "default": Scale(
         "default",
-        episodes=30,
+        episodes=10,
         max_steps=1000,
         noise=0.2,
         seeds=5,
-        roadsal_epochs=10,
-        roadsal_batch=300,
-        driver_epochs=8,
+        roadsal_epochs=3,
+        roadsal_batch=100,
+        driver_epochs=3,
         driver_batch=64,
-        net1_epochs=3,
-        closed_loop_tracks=5,
+        net1_epochs=2,
+        closed_loop_tracks=3,
         closed_loop_steps=1000,
     ),
     "paper": Scale(
