@@ -19,6 +19,7 @@ values, so untrained pipelines time the same as trained ones.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import tempfile
@@ -82,6 +83,7 @@ def main() -> int:
         f"command: {' '.join(sys.argv)}",
         f"torch {torch.__version__}, onnxruntime {ort.__version__}, "
         f"capability {torch.backends.cpu.get_cpu_capability()}",
+        f"load average at start (other processes share these cores): {os.getloadavg()[0]:.2f}",
         "",
     ]
     print("\n".join(lines), flush=True)
@@ -121,6 +123,8 @@ def main() -> int:
             )
             print("\n".join(block), flush=True)
             lines += block
+    lines.append(f"load average at end: {os.getloadavg()[0]:.2f}")
+    print(lines[-1])
     if args.out:
         Path(args.out).write_text("\n".join(lines) + "\n")
     return 0

@@ -20,6 +20,7 @@ which tasks `--precision auto` runs in bf16 (gazedrive.train.config.BF16_AUTO_TA
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import statistics
 import sys
@@ -56,7 +57,7 @@ class SyntheticRoadSal(RoadSalTask):
 class SyntheticDriver(DriverTask):
     def __init__(self, n: int) -> None:
         self.fit_data = self.val_data = synthetic("driver", n)
-        self.kind, self.attention = "raw", None
+        self.kind, self.attention, self.floor = "raw", None, 0.0
         self.module = self.saved = Driver()
         self.resolved, self.episodes = {}, {}
 
@@ -175,7 +176,13 @@ def main() -> int:
     args = ap.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
-    lines = ["# gazedrive training benchmark", f"command: {' '.join(sys.argv)}", *cpu_summary(), ""]
+    lines = [
+        "# gazedrive training benchmark",
+        f"command: {' '.join(sys.argv)}",
+        *cpu_summary(),
+        f"load average at start (other processes share these cores): {os.getloadavg()[0]:.2f}",
+        "",
+    ]
     print("\n".join(lines), flush=True)
     for task, batch in (("roadsal", 300), ("driver", 64)):
         rates = speed(task, batch, args.steps)
@@ -196,6 +203,8 @@ def main() -> int:
             )
         print("\n".join(block), flush=True)
         lines += block
+    lines.append(f"load average at end: {os.getloadavg()[0]:.2f}")
+    print(lines[-1])
     if args.out:
         Path(args.out).write_text("\n".join(lines) + "\n")
     return 0

@@ -40,7 +40,7 @@ def test_pipeline_sees_exactly_what_the_driver_was_trained_on(
     if pipeline.attention is not None:
         batch["attn"] = precompute_attention(pipeline.attention, batch["frames"], 64)
     with torch.no_grad():
-        trained_input = driver_input(batch, kind)  # the training-side transform
+        trained_input = driver_input(batch, kind, pipeline.roadsal_floor)  # training's transform
         inference_input = pipeline.model_input(torch.from_numpy(raw_frames))
     assert torch.allclose(trained_input, inference_input, atol=1e-6, rtol=0)
     actions = pipeline.act(raw_frames)
@@ -84,3 +84,34 @@ def test_pipeline_needs_a_driver_run(data, tmp_path_factory, tmp_path):
         Pipeline.from_run(trained("roadsal", data, tmp_path_factory))
     with pytest.raises(GazedriveError, match=r"missing config\.json"):
         Pipeline.from_run(tmp_path)
+
+
+def test_other_frame_sizes_reach_the_models_as_96_pixels_the_same_way():
+    """Hood frames (any size, HUD rows from the dataset) are reduced to 96×96 identically by
+    the training loader (uint8 in memory) and by the pipeline (float path)."""
+    from gazedrive.models.driver import Driver
+    from gazedrive.models.pipeline import frames_to_input, model_frames
+
+    frames = np.random.default_rng(1).integers(0, 256, (3, 128, 128, 3), dtype=np.uint8)
+    for hud in (0, 16):
+        pipeline = Pipeline(Driver(), "raw", frame_shape=(128, 128), hud=hud)
+        stored = model_frames(frames, hud)
+        assert stored.shape == (3, 96, 96, 3) and stored.dtype == torch.uint8
+        with torch.no_grad():
+            assert torch.equal(pipeline.scaled(torch.from_numpy(frames)), frames_to_input(stored))
+    assert int(stored[:, -12:].max()) == 0  # 16 of 128 HUD rows are 12 of 96
+
+
+def test_roadsal_map_normalisation_peak_one_and_floor():
+    from gazedrive.models.pipeline import roadsal_attention
+
+    raw = torch.zeros(2, 48, 48)
+    raw[0, 10:12, 20:22] = 5.0  # a salient 2×2 block (its inner pixels stay 1 after upsampling)
+    raw[1] = -1.0  # nothing salient at all
+    pure = roadsal_attention(raw, (96, 96))
+    assert pure.shape == (2, 1, 96, 96)
+    assert float(pure[0].max()) == pytest.approx(1.0) and float(pure[0].min()) == 0.0
+    assert float(pure[1].abs().max()) == 0.0  # all ≤ 0 → blank, finite
+    lifted = roadsal_attention(raw, (96, 96), floor=0.25)
+    assert float(lifted[0].min()) == pytest.approx(0.25) and float(lifted.max()) <= 1.0
+    assert torch.allclose(lifted[0], 0.25 + 0.75 * pure[0], atol=1e-6)

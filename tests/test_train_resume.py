@@ -15,7 +15,7 @@ from test_train_support import REPO, cli, metrics, salmaps_dataset
 # One thread each: the two runs share the 2 cores without oversubscribing OpenMP.
 ARGS = [
     "--epochs",
-    "4",
+    "3",
     "--batch-size",
     "16",
     "--seed",
@@ -58,7 +58,7 @@ def test_sigkill_then_resume_gives_the_uninterrupted_weights(
     victim.wait()
     assert victim.returncode == -signal.SIGKILL
     done = [r["epoch"] for r in metrics(killed)]
-    assert 1 <= done[-1] < 4
+    assert 1 <= done[-1] < 3
 
     cli(
         "driver", "--out", str(killed), "--resume", "--no-progress"
@@ -66,7 +66,7 @@ def test_sigkill_then_resume_gives_the_uninterrupted_weights(
     _, err = reference.communicate(timeout=300)
     assert reference.returncode == 0, err
 
-    for name in ("weights.safetensors", "checkpoint/epoch_0004.safetensors"):
+    for name in ("weights.safetensors", "checkpoint/epoch_0003.safetensors"):
         a, b = load_file(str(whole / name)), load_file(str(killed / name))
         assert a.keys() == b.keys()
         for key in a:

@@ -141,7 +141,10 @@ def trained(name: str, data: Path, tmp_path_factory) -> Path:
         return _CACHE[name]
     out = tmp_path_factory.mktemp(f"run_{name}")
     if name == "roadsal":
-        config = resolve_config("roadsal", str(data), epochs=2, batch_size=32, lr=0.05, decay=0.0)
+        # No corner crops here (test_train_units reads them): half the frames, twice as fast.
+        config = resolve_config(
+            "roadsal", str(data), epochs=3, batch_size=32, lr=0.05, decay=0.0, include_aug=False
+        )
     elif name == "model1":
         config = resolve_config("driver", str(data), epochs=4, batch_size=32, lr=2e-3)
     elif name == "model2":
@@ -167,7 +170,7 @@ def trained(name: str, data: Path, tmp_path_factory) -> Path:
         config = resolve_config(
             "driver",
             str(data),
-            epochs=2,
+            epochs=3,
             batch_size=32,
             lr=2e-3,
             input="autotasksal",

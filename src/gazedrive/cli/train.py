@@ -115,6 +115,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     d.add_argument("--roadsal", help="RoadSal run folder (--input roadsal)")
     d.add_argument("--net1", help="AutoTaskSal run folder (--input autotasksal)")
+    d.add_argument(
+        "--roadsal-floor",
+        type=float,
+        help="Model2: multiply by floor + (1 − floor)·map, the map ÷ its max (0.25; 0 = the "
+        "paper's pure product, which blanks all but the narrow salient blob)",
+    )
     a = tasks.add_parser(
         "autotasksal",
         help="Net1 against a frozen Net2: λ1·LOSS1 + λ2·LOSS2 (eq. 5)",
@@ -156,6 +162,7 @@ OPTION_NAMES = (
     "lambda1",
     "lambda2",
     "loss1",
+    "roadsal_floor",
 )
 
 

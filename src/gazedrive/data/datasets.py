@@ -25,13 +25,15 @@ from typing import Any
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from tqdm import tqdm
 
 from gazedrive import constants as K
 from gazedrive.data.store import DatasetReader, episode_name
 from gazedrive.errors import GazedriveError
 from gazedrive.io import TMP_PREFIX
-from gazedrive.sim.env import mask_hud
+from gazedrive.models.pipeline import model_frames
+from gazedrive.sim.env import hud_rows
 
 SALMAP_KEYS = (
     "maps",
@@ -65,15 +67,17 @@ def split_episodes(
 def load_driving(
     reader: DatasetReader, episodes: list[int], progress: bool = False
 ) -> dict[str, torch.Tensor]:
-    """frames uint8 (N, H, W, 3) with the HUD zeroed, actions float32 (N, 3), episode int32."""
+    """frames uint8 (N, 96, 96, 3) as the models see them (HUD zeroed, resized when the
+    camera renders another size), actions float32 (N, 3), episode int32."""
+    rows = dataset_hud_rows(reader)
     frames, actions, ids = [], [], []
     for i in tqdm(episodes, desc="loading episodes", disable=not progress, leave=False):
         ep = reader.load_episode(i)
-        frames.append(mask_hud(ep.frames))
+        frames.append(model_frames(ep.frames, rows))
         actions.append(ep.actions)
         ids.append(np.full(len(ep.frames), i, np.int32))
     return {
-        "frames": torch.from_numpy(np.concatenate(frames)),
+        "frames": torch.cat(frames),
         "actions": torch.from_numpy(np.concatenate(actions).astype(np.float32)),
         "episode": torch.from_numpy(np.concatenate(ids)),
     }
@@ -186,13 +190,20 @@ def resolve_salmaps_folder(root: Path, config_hash: str | None) -> Path:
     return max(folders, key=lambda p: ((p / "config.json").stat().st_mtime, p.name))
 
 
-def downsample_maps(maps: np.ndarray, size: int) -> np.ndarray:
-    """(N, H, W) → (N, size, size) float32 by averaging blocks (area resampling)."""
-    n, h, w = maps.shape
-    if h % size or w % size:
-        raise GazedriveError(f"saliency maps of {h}×{w} cannot be averaged down to {size}×{size}")
-    fh, fw = h // size, w // size
-    return maps.astype(np.float32).reshape(n, size, fh, size, fw).mean(axis=(2, 4))
+def dataset_hud_rows(reader: DatasetReader) -> int:
+    """The dataset's HUD rows (meta/info.json ``hud_rows``; CarRacing's 12 of 96 if absent)."""
+    rows = reader.info.get("hud_rows")
+    if rows is None:
+        shape = reader.info.get("frame_shape") or [96, 96, 3]
+        return hud_rows(int(shape[0]))
+    return int(rows)
+
+
+def downsample_maps(maps: np.ndarray, size: int) -> torch.Tensor:
+    """(N, H, W) → (N, size, size) float32 by area resampling (block means when size divides
+    H and W, as for 96 → 48)."""
+    x = torch.from_numpy(maps.astype(np.float32)).unsqueeze(1)
+    return F.adaptive_avg_pool2d(x, size)[:, 0].contiguous()
 
 
 def load_saliency(
@@ -203,27 +214,26 @@ def load_saliency(
     include_aug: bool = False,
     progress: bool = False,
 ) -> dict[str, torch.Tensor]:
-    """RoadSal data: frames uint8 (N, H, W, 3) (HUD zeroed) and targets float32 (N, s, s).
+    """RoadSal data: frames uint8 (N, 96, 96, 3) as the models see them and targets float32
+    (N, s, s): the frame-resolution maps area-resampled to s × s.
 
     Frames without valid gaze (all-zero maps) are left out; with ``include_aug`` the
     central-bias corner crops of section 2.2 are added after each episode's frames.
     """
+    rows = dataset_hud_rows(reader)
     frames, targets = [], []
     for i in tqdm(episodes, desc="loading saliency", disable=not progress, leave=False):
         raw = reader.load_frames(i)
         ep = salmaps.load(i, frame_shape=raw.shape[1:3], length=len(raw))
         keep = ep.valid & (ep.maps.reshape(len(raw), -1).max(1) > 0)
-        frames.append(mask_hud(raw[keep]))
+        frames.append(model_frames(raw[keep], rows))
         targets.append(downsample_maps(ep.maps[keep], target_size))
         if include_aug and len(ep.aug_frames):
-            frames.append(mask_hud(ep.aug_frames))
+            frames.append(model_frames(ep.aug_frames, rows))
             targets.append(downsample_maps(ep.aug_maps, target_size))
     if not frames or sum(len(f) for f in frames) == 0:
         raise GazedriveError(f"{salmaps.folder}: no frame with valid gaze in episodes {episodes}")
-    return {
-        "frames": torch.from_numpy(np.concatenate(frames)),
-        "targets": torch.from_numpy(np.concatenate(targets)),
-    }
+    return {"frames": torch.cat(frames), "targets": torch.cat(targets)}
 
 
 # --- batch plans -------------------------------------------------------------------------

@@ -2,21 +2,27 @@
 
 One raw frame (uint8 H×W×3 as the simulator renders it, HUD included) goes through::
 
-    HUD rows → 0,  /255            (the HUD shows the action itself; never a model input)
+    HUD rows → 0                   (the dataset's ``hud_rows``: the HUD shows the action)
+    resize to 96×96 if needed      (bilinear, rounded back to 0..255: the models' input size)
+    /255
     Model1: driver(frame)
     Model2: driver(frame × roadsal_attention(RoadSal(frame)))
     Model3: driver(frame × Net1(frame))
     → actions clipped to the action space (steer ∈ [-1, 1], gas, brake ∈ [0, 1])
 
-The training code builds its inputs with the same functions (:func:`frames_to_input`,
-:func:`roadsal_attention`, :func:`attention_input`), so what a driver is trained on and what
-it sees when driving cannot drift apart.
+The training code builds its inputs with the same functions (:func:`model_frames`,
+:func:`frames_to_input`, :func:`roadsal_attention`, :func:`attention_input`), so what a
+driver is trained on and what it sees when driving cannot drift apart. CarRacing's top-down
+frames are already 96×96; other cameras (e.g. hood frames of 227×227, Deepdrive's size) are
+reduced to 96×96 as the paper reduced its frames.
 
 RoadSal map normalisation (Model2): the raw FC output is linear and can be negative, and the
 cosine loss fixes only its direction, not its scale. We take ReLU, divide by the per-frame
-maximum (peak 1, like the eq. 1 targets), and upsample 48 → 96 bilinearly. The most salient
-pixel keeps its value and the rest of the frame fades with the predicted saliency; a frame
-whose map is all ≤ 0 would be blanked (the eps keeps it finite).
+maximum (peak 1, like the eq. 1 targets), lift it to ``floor + (1 − floor)·map`` and upsample
+48 → 96 bilinearly. The most salient region keeps its pixel values and the rest of the frame
+is dimmed to ``floor``, not erased: maps learned from eq. 1 targets (sigma 20/227 of the
+width) are narrow, and with ``floor=0`` (the pure product) only ~4 % of the pixels keep half
+their value, which cost Model2 most of the road (see the driver's ``--roadsal-floor``).
 """
 
 from __future__ import annotations
@@ -40,8 +46,39 @@ from gazedrive.models.roadsal import RoadSal
 from gazedrive.sim.env import hud_rows
 
 INPUT_KINDS = ("raw", "roadsal", "autotasksal")
+MODEL_SIZE = 96  # RoadSal's and the driver's input side (section 2.3)
 ACTION_LOW = (-1.0, 0.0, 0.0)
 ACTION_HIGH = (1.0, 1.0, 1.0)
+
+
+def hud_keep(height: int, rows: int) -> torch.Tensor:
+    """(1, 1, H, 1) float mask: 0 on the bottom ``rows`` HUD rows, 1 elsewhere."""
+    keep = torch.ones(1, 1, height, 1)
+    if rows:
+        keep[..., height - rows :, :] = 0.0
+    return keep
+
+
+def resize_to_model(x: torch.Tensor) -> torch.Tensor:
+    """Float NCHW frames in 0..255 → MODEL_SIZE², bilinear, rounded to whole levels (so the
+    uint8 frames training keeps in memory and the pipeline's float path are the same)."""
+    if tuple(x.shape[-2:]) == (MODEL_SIZE, MODEL_SIZE):
+        return x
+    x = F.interpolate(x, size=(MODEL_SIZE, MODEL_SIZE), mode="bilinear", align_corners=False)
+    return x.round().clamp(0.0, 255.0)
+
+
+def model_frames(frames: np.ndarray, rows: int, chunk: int = 256) -> torch.Tensor:
+    """Raw uint8 (N, H, W, 3) → the models' uint8 (N, 96, 96, 3): HUD rows zeroed, resized."""
+    out = []
+    keep = hud_keep(frames.shape[1], rows)
+    for start in range(0, len(frames), chunk):
+        x = torch.from_numpy(np.ascontiguousarray(frames[start : start + chunk]))
+        x = resize_to_model(x.permute(0, 3, 1, 2).float() * keep)
+        out.append(x.to(torch.uint8).permute(0, 2, 3, 1).contiguous())
+    if not out:
+        return torch.zeros(0, MODEL_SIZE, MODEL_SIZE, 3, dtype=torch.uint8)
+    return torch.cat(out)
 
 
 def frames_to_input(frames: torch.Tensor) -> torch.Tensor:
@@ -50,11 +87,15 @@ def frames_to_input(frames: torch.Tensor) -> torch.Tensor:
     return frames.permute(0, 3, 1, 2).float().mul_(1.0 / 255.0)
 
 
-def roadsal_attention(raw: torch.Tensor, size: tuple[int, int] | torch.Size) -> torch.Tensor:
-    """RoadSal output (N, 48, 48) → attention (N, 1, H, W) in [0, 1]: ReLU, ÷ per-frame max,
-    bilinear upsampling."""
+def roadsal_attention(
+    raw: torch.Tensor, size: tuple[int, int] | torch.Size, floor: float = 0.0
+) -> torch.Tensor:
+    """RoadSal output (N, 48, 48) → attention (N, 1, H, W) in [floor, 1]: ReLU, ÷ per-frame
+    max, ``floor + (1 − floor)·map``, bilinear upsampling. ``floor=0`` is the pure map."""
     a = F.relu(raw.float()).unsqueeze(1)
     a = a / a.amax(dim=(2, 3), keepdim=True).clamp_min(1e-6)
+    if floor:
+        a = a * (1.0 - floor) + floor
     return F.interpolate(a, size=tuple(size), mode="bilinear", align_corners=False)
 
 
@@ -76,6 +117,8 @@ class Pipeline(nn.Module):
         kind: str = "raw",
         attention: nn.Module | None = None,
         frame_shape: tuple[int, int] = (96, 96),
+        hud: int | None = None,
+        roadsal_floor: float = 0.0,
     ) -> None:
         super().__init__()
         if kind not in INPUT_KINDS:
@@ -85,15 +128,14 @@ class Pipeline(nn.Module):
                 f"kind {kind!r} {'takes no' if kind == 'raw' else 'needs an'} attention model"
             )
         self.kind = kind
+        self.roadsal_floor = float(roadsal_floor)
         self.driver = driver.eval()
         self.attention = attention.eval() if attention is not None else None
         self.frame_shape = tuple(frame_shape)
-        height = self.frame_shape[0]
-        keep = torch.ones(1, 1, height, 1)
-        rows = hud_rows(height)
-        if rows:
-            keep[..., height - rows :, :] = 0.0
-        self.register_buffer("row_keep", keep / 255.0, persistent=False)  # HUD mask and /255
+        self.hud_rows = hud_rows(self.frame_shape[0]) if hud is None else int(hud)
+        self.register_buffer(
+            "row_keep", hud_keep(self.frame_shape[0], self.hud_rows), persistent=False
+        )
         self.register_buffer("low", torch.tensor([ACTION_LOW]), persistent=False)
         self.register_buffer("high", torch.tensor([ACTION_HIGH]), persistent=False)
 
@@ -119,13 +161,26 @@ class Pipeline(nn.Module):
                 f"{run / ATTENTION_FILE}: holds a {type(attention).__name__}, expected {expected}"
             )
         shape = tuple(config.get("frame_shape", (96, 96, 3)))[:2]
-        return cls(driver, kind, attention, frame_shape=shape)
+        return cls(
+            driver,
+            kind,
+            attention,
+            frame_shape=shape,
+            hud=config.get("hud_rows"),
+            roadsal_floor=config.get("roadsal_floor", 0.0) if kind == "roadsal" else 0.0,
+        )
+
+    def scaled(self, frames: torch.Tensor) -> torch.Tensor:
+        """uint8 (N, H, W, 3) → float (N, 3, 96, 96) in [0, 1], HUD rows zero."""
+        return resize_to_model(frames.permute(0, 3, 1, 2).float() * self.row_keep) * (1.0 / 255.0)
 
     def model_input(self, frames: torch.Tensor) -> torch.Tensor:
         """What the driver sees: masked, scaled and (Model2/3) attention-multiplied frames."""
-        x = frames.permute(0, 3, 1, 2).float() * self.row_keep
+        x = self.scaled(frames)
         if self.kind == "roadsal":
-            x = attention_input(x, roadsal_attention(self.attention(x), x.shape[-2:]))
+            x = attention_input(
+                x, roadsal_attention(self.attention(x), x.shape[-2:], self.roadsal_floor)
+            )
         elif self.kind == "autotasksal":
             x = attention_input(x, self.attention(x))
         return x
@@ -148,16 +203,14 @@ class Pipeline(nn.Module):
         return out[0] if single else out
 
     def attention_map(self, frames: np.ndarray) -> np.ndarray | None:
-        """The [0, 1] attention the driver's input is multiplied with, (N, H, W); None for raw."""
+        """The [0, 1] attention the driver's input is multiplied with, (N, 96, 96) at the
+        models' resolution; None for raw."""
         if self.attention is None:
             return None
         with torch.inference_mode():
-            x = (
-                torch.from_numpy(np.ascontiguousarray(frames)).permute(0, 3, 1, 2).float()
-                * self.row_keep
-            )
+            x = self.scaled(torch.from_numpy(np.ascontiguousarray(frames)))
             if self.kind == "roadsal":
-                a = roadsal_attention(self.attention(x), x.shape[-2:])
+                a = roadsal_attention(self.attention(x), x.shape[-2:], self.roadsal_floor)
             else:
                 a = self.attention(x)
         return a[:, 0].numpy()
@@ -195,7 +248,14 @@ def fast_pipeline(pipeline: Pipeline) -> Pipeline:
         torch.backends.mkldnn.is_available() and torch.ops.mkldnn._is_mkldnn_bf16_supported()
     )
     attention = None if pipeline.attention is None else _Reduced(pipeline.attention, bf16)
-    fast = Pipeline(pipeline.driver, pipeline.kind, pipeline.attention, pipeline.frame_shape)
+    fast = Pipeline(
+        pipeline.driver,
+        pipeline.kind,
+        pipeline.attention,
+        pipeline.frame_shape,
+        pipeline.hud_rows,
+        pipeline.roadsal_floor,
+    )
     fast.driver = _Reduced(pipeline.driver, bf16).eval()
     fast.attention = None if attention is None else attention.eval()
     return fast
@@ -226,7 +286,8 @@ def check_onnx(pipeline: Pipeline, path: Path, frames: np.ndarray | None = None)
     except ImportError as exc:
         raise GazedriveError("onnxruntime is not installed: pip install 'gazedrive[onnx]'") from exc
     if frames is None:
-        frames = np.random.default_rng(0).integers(0, 256, (8, 96, 96, 3), dtype=np.uint8)
+        height, width = pipeline.frame_shape
+        frames = np.random.default_rng(0).integers(0, 256, (8, height, width, 3), dtype=np.uint8)
     session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     got = session.run(None, {"frames": frames})[0]
     return float(np.abs(got - pipeline.act(frames)).max())

@@ -61,6 +61,10 @@ BF16_AUTO_TASKS = ("roadsal",)
 DEFAULT_LAMBDA1 = 0.1
 DEFAULT_LAMBDA2 = 1.0
 
+# Model2's map floor, chosen on 10 episodes × 400 frames (8 epochs, one seed): val MSE 0.060
+# with the pure product (floor 0), 0.041 with 0.25, 0.045 with 0.5; Model1 0.032.
+DEFAULT_ROADSAL_FLOOR = 0.25
+
 
 @dataclass(frozen=True)
 class TrainConfig(StageConfig):
@@ -87,6 +91,7 @@ class TrainConfig(StageConfig):
     lambda1: float = DEFAULT_LAMBDA1
     lambda2: float = DEFAULT_LAMBDA2
     loss1: str = "mean"  # eq. 3 ("mean") or the text's "mean_square"
+    roadsal_floor: float = DEFAULT_ROADSAL_FLOOR  # Model2: frame × (floor + (1 − floor)·map)
     eval_batch_size: int = 500
     world_size: int = 1
 
@@ -108,6 +113,10 @@ class TrainConfig(StageConfig):
             (self.decay >= 0, f"decay must be ≥ 0, got {self.decay}"),
             (0 < self.val_fraction < 1, f"val_fraction must be in (0, 1), got {self.val_fraction}"),
             (self.lambda1 >= 0 and self.lambda2 > 0, "need lambda1 ≥ 0 and lambda2 > 0"),
+            (
+                0 <= self.roadsal_floor < 1,
+                f"roadsal_floor must be in [0, 1), got {self.roadsal_floor}",
+            ),
             (
                 self.optimizer == "keras_sgd" or self.decay == 0,
                 "decay applies to optimizer keras_sgd only",

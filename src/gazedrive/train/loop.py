@@ -235,7 +235,10 @@ RESUMABLE_CHANGES = {"epochs"}
 
 def check_resume_config(run: Path, saved: dict[str, Any], config: TrainConfig) -> None:
     now = config.to_dict()
-    changed = sorted(k for k in now if k not in RESUMABLE_CHANGES and saved.get(k) != now[k])
+    # A key the saved config lacks predates that option: the run used its default.
+    changed = sorted(
+        k for k in now if k not in RESUMABLE_CHANGES and k in saved and saved[k] != now[k]
+    )
     if changed:
         details = ", ".join(f"{k}: {saved.get(k)!r} → {now[k]!r}" for k in changed)
         raise GazedriveError(
@@ -256,7 +259,8 @@ def run_description(config: TrainConfig, task: Task) -> dict[str, Any]:
             "parameters": sum(p.numel() for p in saved.parameters()),
         },
         "episodes": task.episodes,
-        "frame_shape": list(task.fit_data["frames"].shape[1:]),
+        "frame_shape": task.frame_shape,  # as the camera renders them (the pipeline's input)
+        "hud_rows": task.hud_rows,
         "fit_samples": D.data_size(task.fit_data),
         "val_samples": D.data_size(task.val_data),
         "versions": {"gazedrive": __version__, "torch": torch.__version__},

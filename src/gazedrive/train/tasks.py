@@ -21,8 +21,7 @@ from gazedrive.models.autotasksal import AutoTaskSal, Net1, attention_from_logit
 from gazedrive.models.driver import Driver
 from gazedrive.models.io import ATTENTION_FILE, WEIGHTS_FILE, load_model, save_model
 from gazedrive.models.pipeline import attention_input, frames_to_input, roadsal_attention
-from gazedrive.models.roadsal import RoadSal
-from gazedrive.sim.env import hud_rows
+from gazedrive.models.roadsal import RoadSal, RoadSalConfig
 from gazedrive.train.config import TrainConfig
 
 
@@ -40,6 +39,8 @@ class Task:
     val_data: dict[str, torch.Tensor]
     resolved: dict[str, Any]  # config values the task resolved (e.g. the salmaps hash)
     metric_keys: tuple[str, ...] = ("loss",)  # the keys per_sample returns
+    frame_shape: list[int]  # raw frames (H, W, 3) as the camera renders them
+    hud_rows: int
 
     def per_sample(
         self, model: nn.Module, batch: dict[str, torch.Tensor], dtype: torch.dtype
@@ -57,10 +58,11 @@ class Task:
 class RoadSalTask(Task):
     def __init__(self, config: TrainConfig, progress: bool = False) -> None:
         reader = DatasetReader(config.data)
+        self.frame_shape, self.hud_rows = raw_frame_shape(reader), D.dataset_hud_rows(reader)
         salmaps = D.SalmapsReader(reader.root, config.salmaps)
         fit, val = D.split_episodes(reader, config.val_fraction, config.split_seed)
         self.episodes = {"fit": fit, "val": val}
-        size = RoadSal().config.output_size
+        size = RoadSalConfig().output_size
         self.fit_data = D.load_saliency(reader, salmaps, fit, size, config.include_aug, progress)
         self.val_data = D.load_saliency(reader, salmaps, val, size, False, progress)
         torch.manual_seed(config.seed)
@@ -79,11 +81,13 @@ class RoadSalTask(Task):
 class DriverTask(Task):
     def __init__(self, config: TrainConfig, progress: bool = False) -> None:
         reader = DatasetReader(config.data)
+        self.frame_shape, self.hud_rows = raw_frame_shape(reader), D.dataset_hud_rows(reader)
         fit, val = D.split_episodes(reader, config.val_fraction, config.split_seed)
         self.episodes = {"fit": fit, "val": val}
         self.fit_data = D.load_driving(reader, fit, progress)
         self.val_data = D.load_driving(reader, val, progress)
         self.kind = config.input
+        self.floor = config.roadsal_floor
         self.attention: nn.Module | None = None
         self.resolved: dict[str, Any] = {}
         if self.kind != "raw":
@@ -105,7 +109,7 @@ class DriverTask(Task):
     metric_keys = ("loss", "mse_steer", "mse_gas", "mse_brake")
 
     def per_sample(self, model, batch, dtype):
-        predicted = model(driver_input(batch, self.kind).to(dtype)).float()
+        predicted = model(driver_input(batch, self.kind, self.floor).to(dtype)).float()
         sq = (predicted - batch["actions"]).pow(2)
         return {
             "loss": sq.mean(1),
@@ -119,12 +123,12 @@ class DriverTask(Task):
             save_model(run / ATTENTION_FILE, self.attention, {"input": self.kind})
 
 
-def driver_input(batch: dict[str, torch.Tensor], kind: str) -> torch.Tensor:
+def driver_input(batch: dict[str, torch.Tensor], kind: str, floor: float = 0.0) -> torch.Tensor:
     """The driver's fp32 input for a batch (uint8 ``frames``, HUD zeroed, and for Model2/3
     the precomputed low-resolution ``attn``): the same transforms as the Pipeline."""
     x = frames_to_input(batch["frames"])
     if kind == "roadsal":
-        x = attention_input(x, roadsal_attention(batch["attn"], x.shape[-2:]))
+        x = attention_input(x, roadsal_attention(batch["attn"], x.shape[-2:], floor))
     elif kind == "autotasksal":
         x = attention_input(x, attention_from_logits(batch["attn"], x.shape[-2:]))
     return x
@@ -145,6 +149,7 @@ def precompute_attention(model: nn.Module, frames: torch.Tensor, batch_size: int
 class AutoTaskSalTask(Task):
     def __init__(self, config: TrainConfig, progress: bool = False) -> None:
         reader = DatasetReader(config.data)
+        self.frame_shape, self.hud_rows = raw_frame_shape(reader), D.dataset_hud_rows(reader)
         fit, val = D.split_episodes(reader, config.val_fraction, config.split_seed)
         self.episodes = {"fit": fit, "val": val}
         self.fit_data = D.load_driving(reader, fit, progress)
@@ -159,8 +164,8 @@ class AutoTaskSalTask(Task):
         self.module = AutoTaskSal(Net1(), net2)
         self.saved = self.module.net1
         self.lambda1, self.lambda2, self.loss1 = config.lambda1, config.lambda2, config.loss1
-        height = self.fit_data["frames"].shape[1]
-        self.visible_rows = height - hud_rows(height)
+        height = self.fit_data["frames"].shape[1]  # 96: kept share of the non-HUD rows
+        self.visible_rows = height - round(self.hud_rows * height / self.frame_shape[0])
         self.resolved = {}
         self._net2_raw_mse = raw_mse(net2, self.val_data, config.eval_batch_size)
 
@@ -196,6 +201,14 @@ def raw_mse(driver: nn.Module, data: dict[str, torch.Tensor], batch_size: int) -
         sq = (driver(x) - data["actions"][start : start + batch_size]).pow(2).mean(1)
         total, n = total + float(sq.sum()), n + len(sq)
     return total / max(n, 1)
+
+
+def raw_frame_shape(reader: DatasetReader) -> list[int]:
+    shape = reader.info.get("frame_shape")
+    if shape is None:  # older datasets: read it off the first episode
+        first = reader.episode_indices()[0]
+        shape = list(reader.load_frames(first).shape[1:])
+    return [int(v) for v in shape]
 
 
 def make_task(config: TrainConfig, progress: bool = False) -> Task:
