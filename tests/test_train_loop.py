@@ -71,7 +71,7 @@ def test_run_folder_layout(data, tmp_path_factory):
     config = json.loads((run / "config.json").read_text())
     assert config["task"] == "driver" and config["input"] == "roadsal" and config["seed"] == 0
     assert config["model"]["parameters"] == 297_041
-    assert config["roadsal_floor"] == 0.25 and config["hud_rows"] == 12
+    assert config["roadsal_floor"] == 0.0 and config["hud_rows"] == 12
     assert not set(config["episodes"]["fit"] + config["episodes"]["val"]) & {4}  # test split
     rows = metrics(run)
     assert [r["epoch"] for r in rows] == list(range(len(rows)))

@@ -21,7 +21,7 @@ examples:
   gazedrive train autotasksal --data DS --net2 runs/model1 --out runs/net1
   gazedrive train driver  --data DS --input autotasksal --net1 runs/net1 --out runs/model3
   gazedrive train driver  --out runs/model1 --resume                   # continue after a kill
-  torchrun --nproc-per-node 2 -m gazedrive.cli.train driver --data DS --out runs/model1
+  torchrun --standalone --nproc-per-node 2 -m gazedrive.cli train driver --data DS --out runs/m1
 
 Episodes of the "test" split are never read. The other episodes are split 80/20 (by
 episode, --split-seed) into fit and validation. Each epoch writes a checkpoint, the best
@@ -118,8 +118,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     d.add_argument(
         "--roadsal-floor",
         type=float,
-        help="Model2: multiply by floor + (1 − floor)·map, the map ÷ its max (0.25; 0 = the "
-        "paper's pure product, which blanks all but the narrow salient blob)",
+        help="Model2: multiply by floor + (1 − floor)·map, the map ÷ its max (default 0: the "
+        "paper's pure product, which blanks all but the salient blob; 0.25 keeps some context)",
     )
     a = tasks.add_parser(
         "autotasksal",

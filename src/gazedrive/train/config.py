@@ -53,17 +53,20 @@ TASK_DEFAULTS: dict[str, dict[str, Any]] = {
 }
 
 # Where `--precision auto` trains in bf16 (with fp32 master weights) on a CPU with native
-# bf16: the tasks whose validation loss matched fp32 in benchmarks/train.py and that ran
-# faster. The driver and Net1 are small enough that bf16 buys little; see train_readme.
+# bf16: the tasks whose validation loss matched fp32 in benchmarks/train.py (RoadSal: equal
+# to 1e-4 after 3 epochs, ×2–3 faster). The driver also trains ×2 faster in bf16 but its
+# validation MSE moved by up to 8 % against fp32, so drivers and Net1 stay fp32 by default.
 BF16_AUTO_TASKS = ("roadsal",)
 
 # λ1, λ2 of eq. 5, chosen by the sweep in benchmarks/lambda_sweep.py (see train_readme).
 DEFAULT_LAMBDA1 = 0.1
 DEFAULT_LAMBDA2 = 1.0
 
-# Model2's map floor, chosen on 10 episodes × 400 frames (8 epochs, one seed): val MSE 0.060
-# with the pure product (floor 0), 0.041 with 0.25, 0.045 with 0.5; Model1 0.032.
-DEFAULT_ROADSAL_FLOOR = 0.25
+# Model2's map floor. The default is the paper's pure product (floor 0), which is what the
+# README's default-scale numbers use. On 10 episodes × 400 frames (8 epochs, one seed) a floor
+# lifted Model2's val MSE from 0.060 (floor 0) to 0.041 (0.25) or 0.045 (0.5); Model1 0.032.
+# It is a departure from the paper, so it stays an option (--roadsal-floor).
+DEFAULT_ROADSAL_FLOOR = 0.0
 
 
 @dataclass(frozen=True)

@@ -2,8 +2,9 @@
 
 Launch the normal CLI under torchrun, for example::
 
-    torchrun --nproc-per-node 2 -m gazedrive.cli.train driver --data DS --out RUN
-    torchrun --nproc-per-node 2 --no-python gazedrive train driver --data DS --out RUN
+    torchrun --standalone --nproc-per-node 2 -m gazedrive.cli train driver --data DS --out RUN
+    torchrun --standalone --nproc-per-node 2 -m gazedrive.cli.train driver --data DS --out RUN
+    torchrun --standalone --nproc-per-node 2 --no-python gazedrive train driver --data DS --out RUN
 
 torchrun sets ``RANK``/``WORLD_SIZE``/``LOCAL_RANK``; :func:`init` picks them up (a plain
 run is world size 1 and needs no process group). Every rank holds the whole dataset and the
