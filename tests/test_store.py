@@ -115,3 +115,14 @@ def test_missing_columns_and_wrong_versions(tmp_path, tiny_dataset):
         DatasetReader(root)
     with pytest.raises(GazedriveError, match="not a gazedrive dataset"):
         DatasetReader(tmp_path / "nowhere")
+
+
+def test_written_files_get_ordinary_permissions(tmp_path):
+    import os
+
+    from gazedrive.io import write_json
+
+    write_json(tmp_path / "x.json", {"a": 1})
+    mask = os.umask(0)
+    os.umask(mask)
+    assert os.stat(tmp_path / "x.json").st_mode & 0o777 == 0o666 & ~mask
