@@ -27,3 +27,15 @@ EPISODE_INDEX = "episode_index"
 SPLIT_TRAIN = "train"
 SPLIT_TEST = "test"
 PARQUET_META_KEY = b"gazedrive"
+
+# Arrays of one salmaps/<hash>/ep_XXXXXX.npz (docs/FORMAT.md), shared by writer and reader.
+SALMAP_KEYS = (
+    "maps",
+    "gaze",
+    "valid",
+    "aug_frames",
+    "aug_maps",
+    "aug_gaze",
+    "aug_source",
+    "aug_corner",
+)

@@ -35,16 +35,7 @@ from gazedrive.io import TMP_PREFIX
 from gazedrive.models.pipeline import model_frames
 from gazedrive.sim.env import hud_rows
 
-SALMAP_KEYS = (
-    "maps",
-    "gaze",
-    "valid",
-    "aug_frames",
-    "aug_maps",
-    "aug_gaze",
-    "aug_source",
-    "aug_corner",
-)
+SALMAP_KEYS = K.SALMAP_KEYS
 
 
 def split_episodes(

@@ -30,16 +30,7 @@ from gazedrive.gaze.sync import latest_sync, load_sync
 from gazedrive.io import atomic_path
 from gazedrive.sim.camera import HUD_FRACTION
 
-MAP_KEYS = (
-    "maps",
-    "gaze",
-    "valid",
-    "aug_frames",
-    "aug_maps",
-    "aug_gaze",
-    "aug_source",
-    "aug_corner",
-)
+MAP_KEYS = K.SALMAP_KEYS
 
 
 @dataclass(frozen=True)
