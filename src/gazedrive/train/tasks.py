@@ -42,6 +42,15 @@ class Task:
     frame_shape: list[int]  # raw frames (H, W, 3) as the camera renders them
     hud_rows: int
 
+    def _load_driving_splits(self, config: TrainConfig, progress: bool) -> None:
+        """Frames and actions of the fit and validation episodes (drivers and Net1 share them)."""
+        reader = DatasetReader(config.data)
+        self.frame_shape, self.hud_rows = raw_frame_shape(reader), D.dataset_hud_rows(reader)
+        fit, val = D.split_episodes(reader, config.val_fraction, config.split_seed)
+        self.episodes = {"fit": fit, "val": val}
+        self.fit_data = D.load_driving(reader, fit, progress)
+        self.val_data = D.load_driving(reader, val, progress)
+
     def per_sample(
         self, model: nn.Module, batch: dict[str, torch.Tensor], dtype: torch.dtype
     ) -> dict[str, torch.Tensor]:
@@ -80,12 +89,7 @@ class RoadSalTask(Task):
 
 class DriverTask(Task):
     def __init__(self, config: TrainConfig, progress: bool = False) -> None:
-        reader = DatasetReader(config.data)
-        self.frame_shape, self.hud_rows = raw_frame_shape(reader), D.dataset_hud_rows(reader)
-        fit, val = D.split_episodes(reader, config.val_fraction, config.split_seed)
-        self.episodes = {"fit": fit, "val": val}
-        self.fit_data = D.load_driving(reader, fit, progress)
-        self.val_data = D.load_driving(reader, val, progress)
+        self._load_driving_splits(config, progress)
         self.kind = config.input
         self.floor = config.roadsal_floor
         self.attention: nn.Module | None = None
@@ -148,12 +152,7 @@ def precompute_attention(model: nn.Module, frames: torch.Tensor, batch_size: int
 
 class AutoTaskSalTask(Task):
     def __init__(self, config: TrainConfig, progress: bool = False) -> None:
-        reader = DatasetReader(config.data)
-        self.frame_shape, self.hud_rows = raw_frame_shape(reader), D.dataset_hud_rows(reader)
-        fit, val = D.split_episodes(reader, config.val_fraction, config.split_seed)
-        self.episodes = {"fit": fit, "val": val}
-        self.fit_data = D.load_driving(reader, fit, progress)
-        self.val_data = D.load_driving(reader, val, progress)
+        self._load_driving_splits(config, progress)
         source = Path(config.net2)
         net2 = load_model(source / WEIGHTS_FILE)
         if not isinstance(net2, Driver):
