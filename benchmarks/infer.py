@@ -7,9 +7,11 @@ For each pipeline (raw uint8 frame with HUD → HUD mask → attention → multi
 clipped action) it times, with torch.set_num_threads(1) and a one-thread ONNX Runtime
 session:
   - torch fp32:       Pipeline.act, the reference;
-  - torch fast:       fast_pipeline (bf16 convolutions where the CPU has native bf16,
-                      RoadSal's FC as dynamic int8) — not bit-equal, its max action
-                      difference to fp32 on the frames is printed;
+  - torch int8:       fast_pipeline, every convolution and RoadSal's FC as static int8
+                      calibrated on frames of a training episode, frozen into TorchScript —
+                      not bit-equal: its largest and mean action difference to fp32 on the
+                      timed frames, and with --frames the action MSE of both on the test
+                      episodes, are printed;
   - onnxruntime fp32: the graph `gazedrive export` writes, and its max difference to torch.
 Variants are interleaved in rounds so machine load affects all alike; median and 90th
 percentile of the per-frame times are reported. Latency does not depend on the weights'
@@ -31,7 +33,8 @@ import torch
 
 from gazedrive.models.autotasksal import Net1
 from gazedrive.models.driver import Driver
-from gazedrive.models.pipeline import Pipeline, export_onnx, fast_pipeline
+from gazedrive.models.fast import fast_pipeline
+from gazedrive.models.pipeline import Pipeline, export_onnx
 from gazedrive.models.roadsal import RoadSal
 
 NAMES = {"model1": "raw", "model2": "roadsal", "model3": "autotasksal"}
@@ -61,7 +64,12 @@ def main() -> int:
     )
     for name in NAMES:
         ap.add_argument(f"--{name}", help=f"{name} run folder (default: untrained weights)")
-    ap.add_argument("--frames", help="dataset folder: take the test frames from its first episode")
+    ap.add_argument(
+        "--frames",
+        help="dataset folder: calibrate int8 on its first training episode, time frames of its "
+        "first test episode and compare the action MSE of fp32 and int8 on all test episodes "
+        "(default: random frames, which time the same but say nothing about accuracy)",
+    )
     ap.add_argument(
         "--repeats", type=int, default=400, help="timed frames per variant (default 400)"
     )
@@ -71,13 +79,19 @@ def main() -> int:
 
     torch.set_num_threads(1)
     rng = np.random.default_rng(0)
+    test_frames = test_actions = None
     if args.frames:
         from gazedrive.data.store import DatasetReader
 
         reader = DatasetReader(args.frames)
-        frames = reader.load_frames(reader.episode_indices()[0])[::5][:64]
+        calibration = reader.load_frames(reader.episode_indices("train")[0])[::10][:64]
+        tests = reader.episode_indices("test")
+        test_frames = np.concatenate([reader.load_frames(e) for e in tests])
+        test_actions = np.concatenate([reader.load_episode(e).actions for e in tests])
+        frames = test_frames[::5][:64]
     else:
         frames = rng.integers(0, 256, (64, 96, 96, 3), dtype=np.uint8)
+        calibration = rng.integers(0, 256, (64, 96, 96, 3), dtype=np.uint8)
     lines = [
         "# gazedrive inference benchmark (batch 1, one thread)",
         f"command: {' '.join(sys.argv)}",
@@ -92,16 +106,16 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         for name in NAMES:
             pipeline = build(name, getattr(args, name))
-            fast = fast_pipeline(pipeline)
             path = Path(tmp) / f"{name}.onnx"
             export_onnx(pipeline, path)
             session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
             reference = pipeline.act(frames)
             onnx_diff = np.abs(session.run(None, {"frames": frames})[0] - reference).max()
-            fast_diff = np.abs(fast.act(frames) - reference).max()
+            fast = fast_pipeline(pipeline, calibration)
+            fast_diff = np.abs(fast.act(frames) - reference)
             variants = {
                 "torch fp32": pipeline.act,
-                "torch fast (bf16 conv, int8 FC)": fast.act,
+                "torch int8 (fast_pipeline)": fast.act,
                 "onnxruntime fp32": lambda f, s=session: s.run(None, {"frames": f}),
             }
             times: dict[str, list[float]] = {k: [] for k in variants}
@@ -118,9 +132,18 @@ def main() -> int:
                     f"  {key:34s} median {statistics.median(t) * 1e3:6.3f} ms   "
                     f"p90 {t[int(0.9 * len(t))] * 1e3:6.3f} ms"
                 )
+            block.append(f"  max |onnx − torch fp32| = {onnx_diff:.2e}")
             block.append(
-                f"  max |onnx − torch fp32| = {onnx_diff:.2e};  max |fast − fp32| = {fast_diff:.2e}"
+                f"  |int8 − fp32| actions over {len(frames)} frames: "
+                f"max {fast_diff.max():.2e}, mean {fast_diff.mean():.2e}"
             )
+            if test_frames is not None:
+                fp32_mse = float(((pipeline.act(test_frames) - test_actions) ** 2).mean())
+                int8_mse = float(((fast.act(test_frames) - test_actions) ** 2).mean())
+                block.append(
+                    f"  action MSE on the {len(test_frames)} test frames: fp32 {fp32_mse:.5f}, "
+                    f"int8 {int8_mse:.5f} ({100 * (int8_mse / fp32_mse - 1):+.2f} %)"
+                )
             print("\n".join(block), flush=True)
             lines += block
     lines.append(f"load average at end: {os.getloadavg()[0]:.2f}")

@@ -6,11 +6,13 @@ import numpy as np
 import onnxruntime as ort
 import pytest
 import torch
+from torch.ao.nn.quantized import Linear as QuantizedLinear
 
 from gazedrive.cli import main as cli_main
 from gazedrive.data.store import DatasetReader
 from gazedrive.errors import GazedriveError
-from gazedrive.models.pipeline import Pipeline, fast_pipeline
+from gazedrive.models.fast import fast_pipeline
+from gazedrive.models.pipeline import Pipeline
 from gazedrive.train.tasks import driver_input, precompute_attention
 from test_train_support import salmaps_dataset, trained
 
@@ -72,11 +74,37 @@ def test_onnx_export_matches_pytorch(data, tmp_path_factory, tmp_path, raw_frame
     assert np.abs(got - Pipeline.from_run(run).act(raw_frames)).max() <= 1e-4
 
 
-def test_fast_pipeline_stays_close_to_fp32(data, tmp_path_factory, raw_frames):
+@pytest.mark.parametrize("name", ["model1", "model2", "model3"])
+def test_int8_pipeline_stays_close_to_fp32(data, tmp_path_factory, raw_frames, name):
+    pipeline = Pipeline.from_run(trained(name, data, tmp_path_factory))
+    calibration = DatasetReader(data).load_frames(0)[::5]  # a training episode, not the test one
+    fast = fast_pipeline(pipeline, calibration)
+    quantized = fast.quantized
+    assert not any(isinstance(m, torch.nn.Conv2d) for m in quantized.driver.modules())
+    assert any(isinstance(m, torch.nn.Conv2d) for m in pipeline.driver.modules())  # untouched
+    if name == "model2":
+        int8_fc = [m for m in quantized.attention.modules() if isinstance(m, QuantizedLinear)]
+        assert len(int8_fc) == 1 and int8_fc[0].weight().dtype == torch.qint8
+        with torch.no_grad():
+            scaled = pipeline.scaled(torch.from_numpy(raw_frames))
+            ref_map, int8_map = pipeline.attention(scaled), quantized.attention(scaled)
+        cosine = torch.nn.functional.cosine_similarity(ref_map.flatten(1), int8_map.flatten(1))
+        assert float(cosine.min()) > 0.99
+    diff = np.abs(fast.act(raw_frames) - pipeline.act(raw_frames))
+    assert diff.max() < 0.1 and diff.mean() < 0.02
+    # the frozen graph is the eager int8 pipeline, at any batch size
+    with torch.no_grad():
+        eager = quantized(torch.from_numpy(raw_frames)).numpy()
+    assert np.allclose(fast.act(raw_frames), eager, atol=1e-6)
+    assert np.allclose(fast.act(raw_frames[0]), eager[0], atol=1e-6)
+
+
+def test_fast_pipeline_checks_its_calibration_frames(data, tmp_path_factory, raw_frames):
     pipeline = Pipeline.from_run(trained("model2", data, tmp_path_factory))
-    fast = fast_pipeline(pipeline)
-    diff = np.abs(fast.act(raw_frames) - pipeline.act(raw_frames)).max()
-    assert diff < 0.05
+    with pytest.raises(ValueError, match=r"uint8 \(N, 96, 96, 3\)"):
+        fast_pipeline(pipeline, raw_frames.astype(np.float32))
+    with pytest.raises(ValueError, match="at least one frame"):
+        fast_pipeline(pipeline, raw_frames[:0])
 
 
 def test_pipeline_needs_a_driver_run(data, tmp_path_factory, tmp_path):

@@ -27,7 +27,6 @@ their value, which cost Model2 most of the road (see the driver's ``--roadsal-fl
 
 from __future__ import annotations
 
-import copy
 import json
 import warnings
 from pathlib import Path
@@ -42,7 +41,6 @@ from gazedrive.errors import GazedriveError
 from gazedrive.io import atomic_path
 from gazedrive.models.driver import Driver
 from gazedrive.models.io import ATTENTION_FILE, WEIGHTS_FILE, load_model
-from gazedrive.models.roadsal import RoadSal
 from gazedrive.sim.env import hud_rows
 
 INPUT_KINDS = ("raw", "roadsal", "autotasksal")
@@ -192,13 +190,7 @@ class Pipeline(nn.Module):
     @torch.inference_mode()
     def act(self, frames: np.ndarray) -> np.ndarray:
         """numpy uint8 (H, W, 3) or (N, H, W, 3) → float32 actions (3,) or (N, 3)."""
-        frames = np.asarray(frames)
-        if frames.dtype != np.uint8 or frames.ndim not in (3, 4) or frames.shape[-1] != 3:
-            raise ValueError(
-                f"expected uint8 frames (H, W, 3) or (N, H, W, 3), got {frames.dtype} {frames.shape}"
-            )
-        single = frames.ndim == 3
-        batch = torch.from_numpy(np.ascontiguousarray(frames[None] if single else frames))
+        batch, single = frames_batch(frames)
         out = self(batch).numpy()
         return out[0] if single else out
 
@@ -216,49 +208,15 @@ class Pipeline(nn.Module):
         return a[:, 0].numpy()
 
 
-class _Reduced(nn.Module):
-    """A model run in bf16 (convolutions via oneDNN's native bf16 kernels), fp32 in and out;
-    RoadSal's 10.6 M-weight FC layer, which is memory-bound at batch 1, as dynamic int8."""
-
-    def __init__(self, model: nn.Module, bf16: bool) -> None:
-        super().__init__()
-        self.dtype = torch.bfloat16 if bf16 else torch.float32
-        self.model = copy.deepcopy(model).to(self.dtype).to(memory_format=torch.channels_last)
-        self.is_roadsal = isinstance(model, RoadSal)
-        if self.is_roadsal:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")  # torch.ao's deprecation notices
-                self.fc = torch.ao.quantization.quantize_dynamic(
-                    nn.Sequential(copy.deepcopy(model.fc).float()), {nn.Linear}, dtype=torch.qint8
-                )
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        x = x.to(self.dtype)
-        if self.is_roadsal:
-            side = self.model.config.output_size
-            return self.fc(self.model.features(x).float()).reshape(-1, side, side)
-        return self.model(x).float()
-
-
-def fast_pipeline(pipeline: Pipeline) -> Pipeline:
-    """A reduced-precision copy for CPU inference: bf16 convolutions where the CPU has native
-    bf16, RoadSal's FC in int8. Not bit-equal to the fp32 pipeline: measure the action
-    difference on your data (benchmarks/infer.py prints it) before relying on it."""
-    bf16 = bool(
-        torch.backends.mkldnn.is_available() and torch.ops.mkldnn._is_mkldnn_bf16_supported()
-    )
-    attention = None if pipeline.attention is None else _Reduced(pipeline.attention, bf16)
-    fast = Pipeline(
-        pipeline.driver,
-        pipeline.kind,
-        pipeline.attention,
-        pipeline.frame_shape,
-        pipeline.hud_rows,
-        pipeline.roadsal_floor,
-    )
-    fast.driver = _Reduced(pipeline.driver, bf16).eval()
-    fast.attention = None if attention is None else attention.eval()
-    return fast
+def frames_batch(frames: np.ndarray) -> tuple[torch.Tensor, bool]:
+    """numpy uint8 (H, W, 3) or (N, H, W, 3) → a (N, H, W, 3) tensor, and whether it was one."""
+    frames = np.asarray(frames)
+    if frames.dtype != np.uint8 or frames.ndim not in (3, 4) or frames.shape[-1] != 3:
+        raise ValueError(
+            f"expected uint8 frames (H, W, 3) or (N, H, W, 3), got {frames.dtype} {frames.shape}"
+        )
+    single = frames.ndim == 3
+    return torch.from_numpy(np.ascontiguousarray(frames[None] if single else frames)), single
 
 
 def export_onnx(pipeline: Pipeline, path: Path, opset: int = 17) -> None:
