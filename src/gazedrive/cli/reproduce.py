@@ -45,6 +45,9 @@ def run(args: argparse.Namespace) -> int:
     if args.camera:
         scale = dataclasses.replace(scale, camera=args.camera)
     timings = reproduce(scale, args.out)
-    total = sum(t["seconds"] for t in timings.values() if not t["skipped"])
-    print(f"{args.out}: done ({total:.0f} s this run); report: {args.out}/report/report.html")
+    total = sum(t["seconds"] for t in timings.values())
+    print(
+        f"{args.out}: done ({total:.0f} s of stage time over all sittings, per stage in "
+        f"{args.out}/timings.json); report: {args.out}/report/report.html"
+    )
     return 0
