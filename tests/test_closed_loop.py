@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from gazedrive import constants as K
 from gazedrive.eval.closed_loop import (
     OraclePolicy,
     distance_to_centre_line,
@@ -48,3 +49,33 @@ def test_parallel_evaluation_matches_serial():
     assert serial == parallel
     s = summarise(serial)
     assert s["tracks"] == 2 and 0 < s["lap_fraction"] < 1
+
+
+class ReplayPolicy:
+    """Replays recorded actions and keeps every frame it is shown."""
+
+    def __init__(self, actions: np.ndarray) -> None:
+        self.actions, self.seen = actions, []
+
+    def reset(self, sim) -> None:
+        self.seen.clear()
+
+    def act(self, frame: np.ndarray) -> np.ndarray:
+        self.seen.append(frame)
+        return self.actions[len(self.seen) - 1]
+
+
+@pytest.mark.parametrize("camera,size", [("hood", 64), ("top", 96)])
+def test_closed_loop_shows_the_driver_the_camera_it_was_recorded_with(tmp_path, camera, size):
+    """Replaying a recorded episode's actions in closed loop shows the policy exactly the
+    recorded frames: a hood-trained driver is evaluated on hood frames, not top-down ones."""
+    from gazedrive.data.store import DatasetReader
+    from gazedrive.sim.collect import CollectConfig, collect
+
+    config = CollectConfig(episodes=1, max_steps=25, camera=camera, frame_size=size)
+    collect(config, tmp_path / "data", progress=False)
+    episode = DatasetReader(tmp_path / "data").load_episode(0)
+    executed = episode.table[list(K.EXECUTED_COLUMNS)].to_numpy(np.float32)
+    policy = ReplayPolicy(executed)
+    drive(policy, config.track_seed(0), max_steps=25, camera=camera, frame_size=size)
+    assert np.array_equal(np.stack(policy.seen), episode.frames)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import onnxruntime as ort
 import pytest
@@ -37,6 +39,7 @@ def test_pipeline_sees_exactly_what_the_driver_was_trained_on(
     run = trained(name, data, tmp_path_factory)
     pipeline = Pipeline.from_run(run)
     assert pipeline.kind == kind
+    assert pipeline.camera == "top" == json.loads((run / "config.json").read_text())["camera"]
     batch = {"frames": torch.from_numpy(raw_frames.copy())}
     batch["frames"][:, -12:] = 0  # the dataset loader zeroes the HUD rows (mask_hud)
     if pipeline.attention is not None:

@@ -45,6 +45,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, help="track seed (default 0; --model: 900000, held out)")
     p.add_argument("--episode", type=int, help="episode index (default: the next free one)")
     p.add_argument("--max-steps", type=positive_int, default=1000, help="step limit (default 1000)")
+    p.add_argument(
+        "--camera",
+        choices=("top", "hood"),
+        help="--model: the camera the driver sees (default: the one it was trained on)",
+    )
     p.add_argument("--scale", type=positive_int, default=6, help="window pixels per frame pixel")
     p.set_defaults(func=run)
 
@@ -60,7 +65,7 @@ def run_model(args: argparse.Namespace) -> int:
     from gazedrive.eval.watch import watch
 
     seed = held_out_seeds(1)[0] if args.seed is None else args.seed
-    r = watch(args.model, seed, args.max_steps, args.video)
+    r = watch(args.model, seed, args.max_steps, args.video, camera=args.camera)
     print(
         f"track {seed}: reward {r.reward:.1f}, lap {r.lap_fraction:.0%} "
         f"({'finished' if r.lap_finished else 'not finished'}), off road {r.off_road_fraction:.0%}, "

@@ -19,6 +19,7 @@ from tqdm import tqdm
 
 from gazedrive.sim.env import CarRacingSimulator
 from gazedrive.sim.oracle import PurePursuitOracle
+from gazedrive.sim.view import CameraView
 
 ROAD_HALF_WIDTH = 40 / 6  # CarRacing TRACK_WIDTH
 HELD_OUT_SEED_BASE = 900_000  # far from any collect seed (seed·10000 + i for seed < 90)
@@ -61,17 +62,21 @@ def distance_to_centre_line(point: np.ndarray, track_xy: np.ndarray) -> float:
     return float(np.min(np.linalg.norm(closest - point, axis=1)))
 
 
-def drive(policy: Policy, seed: int, max_steps: int = 1000) -> DriveResult:
+def drive(
+    policy: Policy, seed: int, max_steps: int = 1000, camera: str = "top", frame_size: int = 96
+) -> DriveResult:
+    """Drive track ``seed``; the policy sees the frames of ``camera`` (as it was trained)."""
     sim = CarRacingSimulator(max_steps=max_steps)
+    view = CameraView(camera, frame_size)
     try:
-        frame = sim.reset(seed)
+        frame = view.frame(sim, sim.reset(seed))
         track_xy = sim.track()[:, 2:4]
         policy.reset(sim)
         total, off, steps, lap = 0.0, 0, 0, False
         while True:
             action = np.asarray(policy.act(frame), dtype=np.float32)
             result = sim.step(np.clip(action, [-1, 0, 0], [1, 1, 1]))
-            frame, total, steps = result.frame, total + result.reward, steps + 1
+            frame, total, steps = view.frame(sim, result.frame), total + result.reward, steps + 1
             off += distance_to_centre_line(sim.car_state().position, track_xy) > ROAD_HALF_WIDTH
             if result.terminated or result.truncated:
                 lap = result.lap_finished
@@ -92,12 +97,12 @@ def held_out_seeds(k: int) -> list[int]:
     return [HELD_OUT_SEED_BASE + i for i in range(k)]
 
 
-def _drive_job(args: tuple[Callable[[], Policy], int, int]) -> dict:
-    make_policy, seed, max_steps = args
+def _drive_job(args: tuple[Callable[[], Policy], int, int, str, int]) -> dict:
+    make_policy, seed, max_steps, camera, frame_size = args
     import torch
 
     torch.set_num_threads(1)  # one process per core; threads would fight over them
-    return asdict(drive(make_policy(), seed, max_steps))
+    return asdict(drive(make_policy(), seed, max_steps, camera, frame_size))
 
 
 def evaluate_closed_loop(
@@ -107,9 +112,12 @@ def evaluate_closed_loop(
     workers: int = 1,
     desc: str = "closed loop",
     progress: bool = True,
+    camera: str = "top",
+    frame_size: int = 96,
 ) -> list[dict]:
-    """Drive every seed with a fresh policy from ``make_policy`` (picklable for workers)."""
-    jobs = [(make_policy, int(s), max_steps) for s in seeds]
+    """Drive every seed with a fresh policy from ``make_policy`` (picklable for workers),
+    seeing the frames of ``camera`` at ``frame_size`` (the dataset's camera)."""
+    jobs = [(make_policy, int(s), max_steps, camera, frame_size) for s in seeds]
     results: list[dict] = []
     with tqdm(total=len(jobs), desc=desc, unit="track", disable=not progress) as bar:
         if workers <= 1 or len(jobs) <= 1:

@@ -140,11 +140,17 @@ def saliency(
     return results, samples
 
 
-def closed_loop(runs: dict[int, dict[str, Path]], config: EvaluateConfig) -> dict:
+def closed_loop(
+    runs: dict[int, dict[str, Path]], config: EvaluateConfig, camera: str, frame_size: int
+) -> dict:
+    """Every driver (and the oracle) on the held-out tracks, seeing ``camera``'s frames."""
     seeds = held_out_seeds(config.closed_loop_tracks)
     steps, workers = config.closed_loop_steps, config.workers
-    out = {"track_seeds": seeds, "max_steps": steps, "drivers": {}}
-    oracle = evaluate_closed_loop(OraclePolicy, seeds, steps, workers, desc="closed loop Oracle")
+    view = {"camera": camera, "frame_size": frame_size}
+    out = {"track_seeds": seeds, "max_steps": steps, "drivers": {}, **view}
+    oracle = evaluate_closed_loop(
+        OraclePolicy, seeds, steps, workers, desc="closed loop Oracle", **view
+    )
     out["drivers"]["Oracle"] = {"per_seed": [{"seed": None, **_mean(oracle)}], "drives": oracle}
     for name, folder in DRIVERS.items():
         per_seed = []
@@ -156,6 +162,7 @@ def closed_loop(runs: dict[int, dict[str, Path]], config: EvaluateConfig) -> dic
                     steps,
                     workers,
                     desc=f"closed loop {name} seed {seed}",
+                    **view,
                 )
                 per_seed.append({"seed": seed, **_mean(drives), "drives": drives})
         if per_seed:
@@ -189,7 +196,9 @@ def evaluate_all(root: str | Path, config: EvaluateConfig | None = None) -> dict
     salmaps = SalmapsReader(reader.root)
     results["saliency"], samples = saliency(reader, salmaps, runs, test, train, config)
     samples.update(_driver_inputs(runs, samples["frames"]))
-    results["closed_loop"] = closed_loop(runs, config)
+    camera = str(reader.info.get("camera", "top"))
+    frame_size = int(reader.info.get("frame_shape", [96])[0])
+    results["closed_loop"] = closed_loop(runs, config, camera, frame_size)
     out = root / "eval"
     write_json(out / "results.json", results)
     with atomic_path(out / "samples.npz") as tmp:

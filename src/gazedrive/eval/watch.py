@@ -54,10 +54,15 @@ def watch(
     max_steps: int = 1000,
     video: str | Path | None = None,
     every: int = 2,
+    camera: str | None = None,
 ) -> DriveResult:
-    """Drive track ``seed`` with the run's pipeline; write a GIF to ``video`` if given."""
-    policy = RecordingPolicy(Pipeline.from_run(run), every if video else 10**9)
-    result = drive(policy, seed, max_steps)
+    """Drive track ``seed`` with the run's pipeline, seeing the camera it was trained on
+    (or ``camera``); write a GIF to ``video`` if given."""
+    pipeline = Pipeline.from_run(run)
+    policy = RecordingPolicy(pipeline, every if video else 10**9)
+    camera = camera or pipeline.camera
+    size = pipeline.frame_shape[0] if camera == "hood" else 96  # top-down is always 96×96
+    result = drive(policy, seed, max_steps, camera, size)
     if video:
         images = [
             Image.fromarray(compose(f, m)) for f, m in zip(policy.frames, policy.maps, strict=True)

@@ -110,6 +110,7 @@ class FastPipeline:
         self.quantized = quantized.eval()
         self.kind = quantized.kind
         self.frame_shape = quantized.frame_shape
+        self.camera = quantized.camera
         example = torch.zeros(1, *self.frame_shape, 3, dtype=torch.uint8)
         with _quantization():
             self.scripted = torch.jit.freeze(

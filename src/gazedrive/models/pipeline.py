@@ -37,6 +37,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from gazedrive import constants as K
 from gazedrive.errors import GazedriveError
 from gazedrive.io import atomic_path
 from gazedrive.models.driver import Driver
@@ -117,8 +118,10 @@ class Pipeline(nn.Module):
         frame_shape: tuple[int, int] = (96, 96),
         hud: int | None = None,
         roadsal_floor: float = 0.0,
+        camera: str = "top",
     ) -> None:
         super().__init__()
+        self.camera = camera  # the camera its frames come from (closed loop renders the same)
         if kind not in INPUT_KINDS:
             raise ValueError(f"kind must be one of {', '.join(INPUT_KINDS)}, got {kind!r}")
         if (kind == "raw") != (attention is None):
@@ -166,6 +169,7 @@ class Pipeline(nn.Module):
             frame_shape=shape,
             hud=config.get("hud_rows"),
             roadsal_floor=config.get("roadsal_floor", 0.0) if kind == "roadsal" else 0.0,
+            camera=config.get("camera") or _dataset_camera(config.get("data")),
         )
 
     def scaled(self, frames: torch.Tensor) -> torch.Tensor:
@@ -249,6 +253,15 @@ def check_onnx(pipeline: Pipeline, path: Path, frames: np.ndarray | None = None)
     session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     got = session.run(None, {"frames": frames})[0]
     return float(np.abs(got - pipeline.act(frames)).max())
+
+
+def _dataset_camera(data: str | None) -> str:
+    """Runs trained before config.json recorded the camera: ask their dataset (default top)."""
+    try:
+        info = json.loads((Path(data) / K.META_DIR / K.INFO_FILE).read_text())
+        return str(info.get("camera", "top"))
+    except (TypeError, OSError, json.JSONDecodeError):
+        return "top"
 
 
 def _read_run_config(run: Path) -> dict[str, Any]:

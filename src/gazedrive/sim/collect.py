@@ -17,10 +17,9 @@ from gazedrive import constants as K
 from gazedrive.config import StageConfig
 from gazedrive.data.store import DatasetWriter, Episode, episode_name, rebuild_index, write_episode
 from gazedrive.errors import GazedriveError
-from gazedrive.sim.camera import TopDownCamera
 from gazedrive.sim.env import ENV_ID, FPS, CarRacingSimulator
-from gazedrive.sim.hood import HoodCamera, HoodRenderer
 from gazedrive.sim.oracle import OracleParams, PurePursuitOracle
+from gazedrive.sim.view import CAMERAS, CameraView, camera_params, make_camera
 
 
 @dataclass(frozen=True)
@@ -57,27 +56,13 @@ class CollectConfig(StageConfig):
         return self.seed * 10_000 + episode
 
 
-CAMERAS = ("top", "hood")
-
-
-def make_camera(camera: str, frame_size: int = 96) -> TopDownCamera | HoodCamera:
-    return HoodCamera(frame_size, frame_size) if camera == "hood" else TopDownCamera()
-
-
-def camera_params(camera: str, frame_size: int = 96) -> dict:
-    """What the later stages need to rebuild the camera (stored in info.json)."""
-    return {"kind": camera, **asdict(make_camera(camera, frame_size))}
-
-
 def record_episode(config: CollectConfig, episode: int) -> Episode:
     """Drive one track with the oracle and return everything the recorder keeps."""
     seed = config.track_seed(episode)
     sim = CarRacingSimulator(max_steps=config.max_steps)
-    hood = HoodRenderer(make_camera("hood", config.frame_size)) if config.camera == "hood" else None
+    view = CameraView(config.camera, config.frame_size)
     try:
-        frame = sim.reset(seed)
-        if hood is not None:  # the hood view is drawn from the live world after each step
-            frame = hood.render(sim.env.unwrapped)
+        frame = view.frame(sim, sim.reset(seed))
         track = sim.track()
         oracle = PurePursuitOracle(track, OracleParams(**config.oracle))
         rng = np.random.default_rng([config.seed, episode, 1])
@@ -109,7 +94,7 @@ def record_episode(config: CollectConfig, episode: int) -> Episode:
             result = sim.step(executed)
             total += result.reward
             rows[-1] = (*rows[-1], result.reward)
-            frame = result.frame if hood is None else hood.render(sim.env.unwrapped)
+            frame = view.frame(sim, result.frame)
             if result.terminated or result.truncated:
                 lap_finished = result.lap_finished
                 break

@@ -261,6 +261,7 @@ def run_description(config: TrainConfig, task: Task) -> dict[str, Any]:
         "episodes": task.episodes,
         "frame_shape": task.frame_shape,  # as the camera renders them (the pipeline's input)
         "hud_rows": task.hud_rows,
+        "camera": task.camera,
         "fit_samples": D.data_size(task.fit_data),
         "val_samples": D.data_size(task.val_data),
         "versions": {"gazedrive": __version__, "torch": torch.__version__},

@@ -41,11 +41,13 @@ class Task:
     metric_keys: tuple[str, ...] = ("loss",)  # the keys per_sample returns
     frame_shape: list[int]  # raw frames (H, W, 3) as the camera renders them
     hud_rows: int
+    camera: str  # "top" or "hood": what closed-loop driving must render for this model
 
     def _load_driving_splits(self, config: TrainConfig, progress: bool) -> None:
         """Frames and actions of the fit and validation episodes (drivers and Net1 share them)."""
         reader = DatasetReader(config.data)
         self.frame_shape, self.hud_rows = raw_frame_shape(reader), D.dataset_hud_rows(reader)
+        self.camera = str(reader.info.get("camera", "top"))
         fit, val = D.split_episodes(reader, config.val_fraction, config.split_seed)
         self.episodes = {"fit": fit, "val": val}
         self.fit_data = D.load_driving(reader, fit, progress)
@@ -68,6 +70,7 @@ class RoadSalTask(Task):
     def __init__(self, config: TrainConfig, progress: bool = False) -> None:
         reader = DatasetReader(config.data)
         self.frame_shape, self.hud_rows = raw_frame_shape(reader), D.dataset_hud_rows(reader)
+        self.camera = str(reader.info.get("camera", "top"))
         salmaps = D.SalmapsReader(reader.root, config.salmaps)
         fit, val = D.split_episodes(reader, config.val_fraction, config.split_seed)
         self.episodes = {"fit": fit, "val": val}

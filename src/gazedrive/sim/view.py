@@ -1,0 +1,47 @@
+"""The cameras a drive can be seen through, and the frames each one gives.
+
+``top`` is CarRacing's own 96×96 chase view, rendered by the environment on every step (with
+its HUD). ``hood`` is the first-person pinhole camera of :mod:`gazedrive.sim.hood`, drawn
+from the live Box2D world after each step at any square size, without a HUD. Recording
+(``collect``), closed-loop evaluation and ``drive --model`` all take their frames from
+:class:`CameraView`, so a driver is always evaluated through the camera it was trained on.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+
+import numpy as np
+
+from gazedrive.sim.camera import TopDownCamera
+from gazedrive.sim.env import CarRacingSimulator
+from gazedrive.sim.hood import HoodCamera, HoodRenderer
+
+CAMERAS = ("top", "hood")
+
+
+def make_camera(camera: str, frame_size: int = 96) -> TopDownCamera | HoodCamera:
+    return HoodCamera(frame_size, frame_size) if camera == "hood" else TopDownCamera()
+
+
+def camera_params(camera: str, frame_size: int = 96) -> dict:
+    """What the later stages need to rebuild the camera (stored in info.json)."""
+    return {"kind": camera, **asdict(make_camera(camera, frame_size))}
+
+
+class CameraView:
+    """Turns a simulator's state into the frame ``camera`` sees."""
+
+    def __init__(self, camera: str = "top", frame_size: int = 96) -> None:
+        if camera not in CAMERAS:
+            raise ValueError(f"camera must be one of {', '.join(CAMERAS)}, got {camera!r}")
+        if camera == "top" and frame_size != 96:
+            raise ValueError("the top-down camera renders 96×96 only; use the hood camera")
+        self.camera, self.frame_size = camera, frame_size
+        self._hood = HoodRenderer(make_camera(camera, frame_size)) if camera == "hood" else None
+
+    def frame(self, sim: CarRacingSimulator, rendered: np.ndarray) -> np.ndarray:
+        """``rendered`` is the env's own top-down frame of this step (reset or step result)."""
+        if self._hood is None:
+            return rendered
+        return self._hood.render(sim.env.unwrapped)
