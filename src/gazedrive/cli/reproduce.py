@@ -31,7 +31,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--scale", choices=("test", "quick", "default", "paper"), default="default")
     p.add_argument("--out", default="runs/repro", help="output folder (default runs/repro)")
-    p.add_argument("--camera", choices=("top", "hood"), help="override the scale's camera")
+    p.add_argument(
+        "--camera",
+        choices=("top", "hood"),
+        help="the camera every stage sees (default hood, the first-person view; top is "
+        "CarRacing's own chase view)",
+    )
     p.set_defaults(func=run)
 
 

@@ -187,9 +187,10 @@ def build_report(root: str | Path) -> Path:
                 ]
             )
     doc.table(["driver", "reward", "lap fraction", "time off road", "laps finished"], rows)
+    setup = results["closed_loop"]
+    seen = f", driving on {setup['camera']}-camera frames" if "camera" in setup else ""
     doc.paragraph(
-        f"Track seeds {results['closed_loop']['track_seeds']}, at most "
-        f"{results['closed_loop']['max_steps']} steps each."
+        f"Track seeds {setup['track_seeds']}, at most {setup['max_steps']} steps each{seen}."
     )
     bars = {n: d["ci"]["lap_fraction"] for n, d in loop.items() if n != "Oracle"}
     if bars:

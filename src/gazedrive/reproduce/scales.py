@@ -3,6 +3,11 @@
 `paper` uses the paper's sizes where it gives them: about 28,000 saliency frames (frames with
 gaze plus central-bias crops) and RoadSal's batch of 300. The paper gives no epochs, driver
 hyper-parameters or seed counts; ours are in the table and in `gazedrive train --help`.
+Its epochs are chosen for the data size, not copied from anywhere: with Keras decay 0.005 per
+iteration, RoadSal's learning rate is down to a fifth after 10 epochs of ~80 batches, and 30
+epochs would add about half again the total step size for three times the time; the drivers
+get 5 epochs of ~400 batches (8× the default scale's iterations). 3 seeds are the fewest for
+which the report calls a difference; `paper` takes about two hours on 2 CPU cores.
 """
 
 from __future__ import annotations
@@ -26,7 +31,7 @@ class Scale(StageConfig):
     net1_epochs: int
     closed_loop_tracks: int
     closed_loop_steps: int
-    camera: str = "top"
+    camera: str = "hood"  # the paper's front-facing view; --camera top for CarRacing's own
     workers: int = 2
 
     def __post_init__(self) -> None:
@@ -86,12 +91,12 @@ SCALES = {
         episodes=40,
         max_steps=1000,
         noise=0.2,
-        seeds=5,
-        roadsal_epochs=30,
+        seeds=3,
+        roadsal_epochs=10,
         roadsal_batch=300,
-        driver_epochs=20,
+        driver_epochs=5,
         driver_batch=64,
-        net1_epochs=10,
+        net1_epochs=3,
         closed_loop_tracks=10,
         closed_loop_steps=1000,
     ),
