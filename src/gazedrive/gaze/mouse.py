@@ -29,13 +29,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from gazedrive import constants as K
 from gazedrive.data.store import Episode
 from gazedrive.errors import GazedriveError
 from gazedrive.gaze.stream import GazeStream
 from gazedrive.sim.oracle import PurePursuitOracle
+from gazedrive.sim.recorder import EpisodeRecorder
 
 ORACLE_COLUMNS = ("oracle_steer", "oracle_gas", "oracle_brake")
 BRAKE = 0.8
@@ -125,7 +125,7 @@ def drive_human(
     oracle = PurePursuitOracle(track)
     inputs = KeyboardMouse(scale)
     ticker = pygame.time.Clock()
-    frames, rows, display, total, lap = [], [], [], 0.0, False
+    recorder, display, lap = EpisodeRecorder(ORACLE_COLUMNS), [], False
     while True:
         inputs.handle(events(), clock())
         if screen is not None:
@@ -138,64 +138,30 @@ def drive_human(
         car = sim.car_state()
         decision = oracle.act(car)
         action = inputs.action
-        frames.append(frame)
-        row = (
-            len(rows),
-            sim.sim_time,
-            *action,
-            *action,
-            car.x,
-            car.y,
-            car.heading,
-            car.speed,
-            *decision.target,
-            sim.zoom,
-            *decision.action,
+        recorder.record(
+            frame, sim.sim_time, action, action, car, decision.target, sim.zoom, decision.action
         )
         result = sim.step(action)
-        total += result.reward
-        rows.append((*row, result.reward))
+        recorder.reward(result.reward)
         frame = result.frame
         if result.terminated or result.truncated or inputs.quit:
             lap = result.lap_finished
             break
         if realtime:
             ticker.tick(sim.fps)
-    return _episode(frames, rows, track, seed, total, lap, sim), _stream(inputs, display, sim.fps)
-
-
-def _episode(frames, rows, track, seed, total, lap, sim) -> Episode:
-    columns = [
-        K.FRAME_INDEX,
-        K.TIMESTAMP,
-        *K.ACTION_COLUMNS,
-        *K.EXECUTED_COLUMNS,
-        *K.POSE_COLUMNS,
-        *K.TARGET_COLUMNS,
-        K.ZOOM,
-        *ORACLE_COLUMNS,
-        K.REWARD,
-    ]
-    table = pd.DataFrame(rows, columns=columns)
-    table[K.FRAME_INDEX] = table[K.FRAME_INDEX].astype(np.int32)
-    for c in columns[1:]:
-        table[c] = table[c].astype(np.float64 if c == K.TIMESTAMP else np.float32)
-    times = table[K.TIMESTAMP].to_numpy()
     tiles = sim.tiles_visited() if hasattr(sim, "tiles_visited") else 0
-    meta = {
-        "seed": int(seed),
-        "return": float(total),
-        "lap_finished": bool(lap),
-        "tiles_visited": tiles,
-        "track_tiles": len(track),
-        "lap_fraction": tiles / len(track),
-        "camera": "top",
-        "fps": sim.fps,
-        "driver": "human",
-        "labels": "steer/gas/brake = the human's keyboard action; oracle_* = the oracle's, for reference",
-        "sync_markers": {"start": float(times[0]), "end": float(times[-1])},
-    }
-    return Episode(np.stack(frames).astype(np.uint8), table, track, meta)
+    episode = recorder.episode(
+        track,
+        seed,
+        lap,
+        tiles,
+        "top",
+        sim.fps,
+        driver="human",
+        labels="steer/gas/brake = the human's keyboard action; oracle_* = the oracle's, "
+        "for reference",
+    )
+    return episode, _stream(inputs, display, sim.fps)
 
 
 def _stream(inputs: KeyboardMouse, display: list[float], fps: float) -> GazeStream:

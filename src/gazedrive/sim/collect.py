@@ -19,6 +19,7 @@ from gazedrive.data.store import DatasetWriter, Episode, episode_name, rebuild_i
 from gazedrive.errors import GazedriveError
 from gazedrive.sim.env import ENV_ID, FPS, CarRacingSimulator
 from gazedrive.sim.oracle import OracleParams, PurePursuitOracle
+from gazedrive.sim.recorder import EpisodeRecorder
 from gazedrive.sim.view import CAMERAS, CameraView, camera_params, make_camera
 
 
@@ -66,8 +67,7 @@ def record_episode(config: CollectConfig, episode: int) -> Episode:
         track = sim.track()
         oracle = PurePursuitOracle(track, OracleParams(**config.oracle))
         rng = np.random.default_rng([config.seed, episode, 1])
-        frames, rows, perturbation, total = [], [], 0.0, 0.0
-        lap_finished = False
+        recorder, perturbation, lap_finished = EpisodeRecorder(), 0.0, False
         innovation = config.noise * math.sqrt(1 - config.noise_correlation**2)
         while True:
             car = sim.car_state()
@@ -76,24 +76,11 @@ def record_episode(config: CollectConfig, episode: int) -> Episode:
             if config.noise > 0:
                 perturbation = config.noise_correlation * perturbation + innovation * rng.normal()
                 executed[0] = np.clip(executed[0] + perturbation, -1.0, 1.0)
-            frames.append(frame)
-            rows.append(
-                (
-                    len(rows),
-                    sim.sim_time,
-                    *decision.action,
-                    *executed,
-                    car.x,
-                    car.y,
-                    car.heading,
-                    car.speed,
-                    *decision.target,
-                    sim.zoom,
-                )
+            recorder.record(
+                frame, sim.sim_time, decision.action, executed, car, decision.target, sim.zoom
             )
             result = sim.step(executed)
-            total += result.reward
-            rows[-1] = (*rows[-1], result.reward)
+            recorder.reward(result.reward)
             frame = view.frame(sim, result.frame)
             if result.terminated or result.truncated:
                 lap_finished = result.lap_finished
@@ -101,36 +88,15 @@ def record_episode(config: CollectConfig, episode: int) -> Episode:
         tiles = sim.tiles_visited()
     finally:
         sim.close()
-    columns = [
-        K.FRAME_INDEX,
-        K.TIMESTAMP,
-        *K.ACTION_COLUMNS,
-        *K.EXECUTED_COLUMNS,
-        *K.POSE_COLUMNS,
-        *K.TARGET_COLUMNS,
-        K.ZOOM,
-        K.REWARD,
-    ]
-    table = pd.DataFrame(rows, columns=columns)
-    table[K.FRAME_INDEX] = table[K.FRAME_INDEX].astype(np.int32)
-    for c in columns[2:]:
-        table[c] = table[c].astype(np.float32 if c != K.TIMESTAMP else np.float64)
-    times = table[K.TIMESTAMP].to_numpy()
-    meta = {
-        "seed": seed,
-        "return": float(total),
-        "lap_finished": bool(lap_finished),
-        "tiles_visited": tiles,
-        "track_tiles": len(track),
-        "lap_fraction": tiles / len(track),
-        "camera": config.camera,
-        "hud_rows": make_camera(config.camera, config.frame_size).hud_rows,
-        "fps": FPS,
-        # A real session's operator presses a key as the drive starts and ends; both the
-        # simulator log and the gaze recorder log it, which is what the sync stage aligns.
-        "sync_markers": {"start": float(times[0]), "end": float(times[-1])},
-    }
-    return Episode(np.stack(frames).astype(np.uint8), table, track, meta)
+    return recorder.episode(
+        track,
+        seed,
+        lap_finished,
+        tiles,
+        config.camera,
+        FPS,
+        hud_rows=make_camera(config.camera, config.frame_size).hud_rows,
+    )
 
 
 def _worker_init() -> None:
