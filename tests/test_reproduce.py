@@ -5,6 +5,9 @@ from __future__ import annotations
 import json
 import math
 
+import numpy as np
+from PIL import Image
+
 from gazedrive.cli import main
 
 
@@ -44,3 +47,18 @@ def test_reproduce_test_scale_runs_every_stage_and_resumes(tmp_path, capsys):
     assert err.count("skipped (complete") == 11 and "running" not in err
     timings = json.loads((out / "timings.json").read_text())
     assert all(t["skipped"] for t in timings.values())
+    # Every scale records through the hood camera, and closed loop drove through it too.
+    assert results["closed_loop"]["camera"] == "hood"
+    assert json.loads((out / "data" / "meta" / "info.json").read_text())["camera"] == "hood"
+
+    # Watching a trained Model2 drive: the GIF shows the hood view (sky on top) and its map.
+    gif = tmp_path / "model2.gif"
+    run = out / "runs" / "seed_0" / "model2"
+    assert main(["drive", "--model", str(run), "--max-steps", "20", "--video", str(gif)]) == 0
+    assert "track 900000" in capsys.readouterr().out
+    with Image.open(gif) as image:
+        assert image.n_frames == 10  # every second of 20 steps
+        first = np.asarray(image.convert("RGB"))
+    assert first.shape == (96 * 3, (96 * 2 + 2) * 3, 3)
+    sky = first[:20, : 96 * 3].reshape(-1, 3).astype(int).mean(0)
+    assert sky[2] > sky[0] + 40  # blue above the horizon: a hood frame, not top-down grass
