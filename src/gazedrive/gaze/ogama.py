@@ -19,34 +19,19 @@ one episode's stream. Every input is checked in full before any file is written.
 
 from __future__ import annotations
 
-import sqlite3
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from gazedrive import constants as K
 from gazedrive.config import StageConfig
 from gazedrive.data.store import DatasetReader
 from gazedrive.errors import GazedriveError
+from gazedrive.gaze.ogama_read import OgamaRecording, read_recordings
 from gazedrive.gaze.stream import GazeStream, refuse_existing, write_stream
 
-TEXT_REQUIRED = (
-    "SubjectName",
-    "TrialSequence",
-    "TrialStartTime",
-    "EventTime",
-    "EventType",
-    "EventTask",
-    "EventParam",
-    "Time",
-    "PupilDiaX",
-    "PupilDiaY",
-    "GazePosX",
-    "GazePosY",
-)
-SQLITE_MAGIC = b"SQLite format 3\x00"
+__all__ = ["OgamaImportConfig", "import_ogama", "read_recordings", "to_stream"]
 
 
 @dataclass(frozen=True)
@@ -74,250 +59,6 @@ class OgamaImportConfig(StageConfig):
         )
         if self.event_time not in ("trial", "absolute"):
             raise ValueError(f"event_time must be 'trial' or 'absolute', got {self.event_time!r}")
-
-
-@dataclass
-class OgamaRecording:
-    """One trial of one subject, as OGAMA stored it (times in ms, positions in screen px)."""
-
-    subject: str
-    trial_sequence: int
-    start_ms: float  # TrialStartTime (NaN if unknown)
-    time_ms: np.ndarray
-    gaze: np.ndarray  # (N, 2), NaN where the field was empty
-    pupil: np.ndarray  # (N, 2)
-    events: pd.DataFrame  # time_ms (as stored), type, task, param
-    where: str  # file / table, for messages
-    trial_id: int | None = None
-    trial_name: str = ""
-
-
-def numbers(values, column: str, labels, where: str) -> np.ndarray:
-    """Parse a column of numbers (empty → NaN); name the first bad value's line or row."""
-    raw = pd.Series(values, dtype=object)
-    text = raw.map(lambda v: v.strip().replace(",", ".") if isinstance(v, str) else v)
-    empty = text.isna() | (text == "")
-    parsed = pd.to_numeric(text.where(~empty, None), errors="coerce").to_numpy(np.float64)
-    bad = np.flatnonzero(~empty.to_numpy() & np.isnan(parsed))
-    if len(bad):
-        i = int(bad[0])
-        raise GazedriveError(
-            f"{where}, {labels[i]}: column {column}: {raw.iloc[i]!r} is not a number"
-        )
-    return parsed
-
-
-def read_text(path: Path) -> list[OgamaRecording]:
-    """Parse an OGAMA text export into recordings (one per subject and trial)."""
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise GazedriveError(f"{path}: cannot read it ({exc.strerror or exc})") from exc
-    try:
-        text = data.decode("utf-8-sig")
-    except UnicodeDecodeError:
-        text = data.decode("cp1252", errors="replace")  # OGAMA runs on Windows
-    lines = [
-        (n, line)
-        for n, line in enumerate(text.splitlines(), 1)
-        if line.strip() and not line.lstrip().startswith("#")
-    ]
-    if not lines:
-        raise GazedriveError(f"{path}: empty file (no header row after the # comment lines)")
-    header_no, header = lines[0]
-    sep = "\t" if "\t" in header else ";" if ";" in header else None
-    if sep is None:
-        raise GazedriveError(f"{path}, line {header_no}: header is neither tab- nor ';'-separated")
-    names = [c.strip() for c in header.split(sep)]
-    while names and names[-1] == "":
-        names.pop()  # OGAMA ends the header with a separator
-    missing = [c for c in TEXT_REQUIRED if c not in names]
-    if missing:
-        raise GazedriveError(f"{path}, line {header_no}: missing column(s) {', '.join(missing)}")
-    rows = [line.split(sep) for _, line in lines[1:]]
-    numbers_of_lines = [n for n, _ in lines[1:]]
-    need = max(names.index(c) for c in TEXT_REQUIRED) + 1
-    for n, fields in zip(numbers_of_lines, rows, strict=True):
-        if len(fields) < need or (
-            len(fields) > len(names) and any(f.strip() for f in fields[len(names) :])
-        ):
-            raise GazedriveError(
-                f"{path}, line {n}: {len(fields)} fields, the header has {len(names)}"
-            )
-    if not rows:
-        raise GazedriveError(f"{path}: header only, no samples")
-    index = {c: names.index(c) for c in TEXT_REQUIRED}
-    col = {c: [r[i] if i < len(r) else "" for r in rows] for c, i in index.items()}
-    labels = [f"line {n}" for n in numbers_of_lines]
-    where = str(path)
-    event = np.array([v.strip() != "" for v in col["EventType"]])
-    gaze_given = np.array(
-        [
-            (a.strip() + b.strip()) != ""
-            for a, b in zip(col["GazePosX"], col["GazePosY"], strict=True)
-        ]
-    )
-    time = numbers(col["Time"], "Time", labels, where)
-    sample = gaze_given | (~event & ~np.isnan(time))
-    stray = np.flatnonzero(~sample & ~event)
-    if len(stray):
-        raise GazedriveError(
-            f"{where}, {labels[stray[0]]}: row is neither a gaze sample nor an event"
-        )
-    no_time = np.flatnonzero(sample & np.isnan(time))
-    if len(no_time):
-        raise GazedriveError(f"{where}, {labels[no_time[0]]}: gaze sample without a Time")
-    frame = pd.DataFrame(
-        {
-            "subject": [s.strip() for s in col["SubjectName"]],
-            "trial": numbers(col["TrialSequence"], "TrialSequence", labels, where),
-            "start": numbers(col["TrialStartTime"], "TrialStartTime", labels, where),
-            "time": time,
-            "sample": sample,
-            "event": event,
-            "label": labels,
-            "gx": numbers(col["GazePosX"], "GazePosX", labels, where),
-            "gy": numbers(col["GazePosY"], "GazePosY", labels, where),
-            "px": numbers(col["PupilDiaX"], "PupilDiaX", labels, where),
-            "py": numbers(col["PupilDiaY"], "PupilDiaY", labels, where),
-            "etime": np.where(event, numbers(col["EventTime"], "EventTime", labels, where), np.nan),
-            "etype": [s.strip() for s in col["EventType"]],
-            "etask": [s.strip() for s in col["EventTask"]],
-            "eparam": [s.strip() for s in col["EventParam"]],
-        }
-    )
-    no_trial = np.flatnonzero(frame["trial"].isna().to_numpy())
-    if len(no_trial):
-        raise GazedriveError(f"{where}, {labels[no_trial[0]]}: empty TrialSequence")
-    recordings = []
-    for (subject, trial), part in frame.groupby(["subject", "trial"], sort=False):
-        samples, events = part[part["sample"]], part[part["event"]]
-        starts = part["start"].dropna()
-        events = events.rename(
-            columns={"etime": "time_ms", "etype": "type", "etask": "task", "eparam": "param"}
-        )[["time_ms", "type", "task", "param", "label"]]
-        recordings.append(
-            OgamaRecording(
-                subject=subject,
-                trial_sequence=int(trial),
-                start_ms=float(starts.iloc[0]) if len(starts) else float("nan"),
-                time_ms=samples["time"].to_numpy(),
-                gaze=samples[["gx", "gy"]].to_numpy(),
-                pupil=samples[["px", "py"]].to_numpy(),
-                events=events.reset_index(drop=True),
-                where=f"{where} (subject {subject!r}, trial {int(trial)})",
-            )
-        )
-        _check_order(samples["time"].to_numpy(), samples["label"].to_list(), where)
-    return recordings
-
-
-def _check_order(time_ms: np.ndarray, labels: list[str], where: str) -> None:
-    back = np.flatnonzero(np.diff(time_ms) < 0)
-    if len(back):
-        i = int(back[0]) + 1
-        raise GazedriveError(
-            f"{where}, {labels[i]}: Time goes backwards "
-            f"({time_ms[i - 1]:g} ms then {time_ms[i]:g} ms)"
-        )
-
-
-def read_database(path: Path, subject: str = "") -> list[OgamaRecording]:
-    """Read one subject's trials from an OGAMA project database (SQLite)."""
-    try:
-        con = sqlite3.connect(path.resolve().as_uri() + "?mode=ro", uri=True)
-    except sqlite3.Error as exc:
-        raise GazedriveError(f"{path}: cannot open the database ({exc})") from exc
-    try:
-        tables = {
-            n.lower(): n
-            for (n,) in con.execute("select name from sqlite_master where type='table'")
-        }
-        for required in ("Subjects", "Trials", "TrialEvents"):
-            if required.lower() not in tables:
-                raise GazedriveError(f"{path}: not an OGAMA project database (no table {required})")
-        subjects = [s for (s,) in con.execute("select SubjectName from Subjects order by ID")]
-        subject = _choose_subject(subject, subjects, str(path))
-        table = tables.get(f"{subject}rawdata".lower())
-        if table is None:
-            have = sorted(
-                n for n in tables.values() if n.lower().endswith("rawdata") and n != "Rawdata"
-            )
-            raise GazedriveError(
-                f"{path}: table '{subject}Rawdata' does not exist "
-                f"(subject tables: {', '.join(have) or 'none'})"
-            )
-        quoted = '"' + table.replace('"', '""') + '"'
-        raw = con.execute(
-            f"select ID, TrialSequence, Time, PupilDiaX, PupilDiaY, GazePosX, GazePosY "
-            f"from {quoted} where SubjectName = ? order by ID",
-            (subject,),
-        ).fetchall()
-        trials = con.execute(
-            "select TrialSequence, TrialID, TrialName, TrialStartTime from Trials "
-            "where SubjectName = ?",
-            (subject,),
-        ).fetchall()
-        events = con.execute(
-            "select ID, TrialSequence, EventTime, EventType, EventTask, EventParam "
-            "from TrialEvents where SubjectName = ? order by ID",
-            (subject,),
-        ).fetchall()
-    except sqlite3.DatabaseError as exc:
-        raise GazedriveError(f"{path}: cannot read it as an OGAMA database ({exc})") from exc
-    finally:
-        con.close()
-    if not raw:
-        raise GazedriveError(f"{path}, table {table}: no samples for subject {subject!r}")
-    cols = list(zip(*raw, strict=True))
-    where = f"{path}, table {table}"
-    labels = [f"row ID {i}" for i in cols[0]]
-    names = ("TrialSequence", "Time", "PupilDiaX", "PupilDiaY", "GazePosX", "GazePosY")
-    v = {n: numbers(cols[k + 1], n, labels, where) for k, n in enumerate(names)}
-    trial_info = {int(t): (tid, name or "", start) for t, tid, name, start in trials}
-    ev = pd.DataFrame(events, columns=["id", "trial", "time_ms", "type", "task", "param"])
-    ev_labels = [f"TrialEvents row ID {i}" for i in ev["id"]]
-    ev["time_ms"] = numbers(ev["time_ms"].to_list(), "EventTime", ev_labels, str(path))
-    ev["label"] = ev_labels
-    recordings = []
-    for trial in pd.unique(v["TrialSequence"]):
-        mask = v["TrialSequence"] == trial
-        idx = np.flatnonzero(mask)
-        _check_order(v["Time"][idx], [labels[i] for i in idx], where)
-        tid, name, start = trial_info.get(int(trial), (None, "", None))
-        start_ms = numbers([start], "TrialStartTime", [f"Trials, trial {int(trial)}"], str(path))[0]
-        part = ev[ev["trial"] == trial]
-        recordings.append(
-            OgamaRecording(
-                subject=subject,
-                trial_sequence=int(trial),
-                start_ms=start_ms,
-                time_ms=v["Time"][idx],
-                gaze=np.stack([v["GazePosX"][idx], v["GazePosY"][idx]], 1),
-                pupil=np.stack([v["PupilDiaX"][idx], v["PupilDiaY"][idx]], 1),
-                events=part[["time_ms", "type", "task", "param", "label"]].reset_index(drop=True),
-                where=f"{path} (subject {subject!r}, trial {int(trial)})",
-                trial_id=tid,
-                trial_name=name,
-            )
-        )
-    return recordings
-
-
-def _choose_subject(subject: str, subjects: list[str], where: str) -> str:
-    if subject:
-        match = [s for s in subjects if s.lower() == subject.lower()]
-        if not match:
-            raise GazedriveError(
-                f"{where}: no subject {subject!r} (subjects: {', '.join(subjects) or 'none'})"
-            )
-        return match[0]
-    if len(set(subjects)) != 1:
-        raise GazedriveError(
-            f"{where}: {len(set(subjects))} subjects ({', '.join(subjects)}); "
-            "choose one with --subject"
-        )
-    return subjects[0]
 
 
 def to_stream(
@@ -383,20 +124,6 @@ def to_stream(
     )
     stream.check(rec.where)
     return stream
-
-
-def read_recordings(path: str | Path, subject: str = "") -> tuple[list[OgamaRecording], str]:
-    """Recordings of one subject from a text export or a database; and the stream source."""
-    path = Path(path)
-    if not path.is_file():
-        raise GazedriveError(f"{path}: no such file")
-    with path.open("rb") as fh:
-        is_db = fh.read(16) == SQLITE_MAGIC
-    if is_db:
-        return read_database(path, subject), "ogama-db"
-    recordings = read_text(path)
-    chosen = _choose_subject(subject, sorted({r.subject for r in recordings}), str(path))
-    return [r for r in recordings if r.subject == chosen], "ogama-text"
 
 
 def import_ogama(
