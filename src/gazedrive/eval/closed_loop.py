@@ -17,11 +17,10 @@ from typing import Protocol
 import numpy as np
 from tqdm import tqdm
 
-from gazedrive.sim.env import CarRacingSimulator
+from gazedrive.sim.env import ROAD_HALF_WIDTH, CarRacingSimulator
 from gazedrive.sim.oracle import PurePursuitOracle
 from gazedrive.sim.view import CameraView
 
-ROAD_HALF_WIDTH = 40 / 6  # CarRacing TRACK_WIDTH
 HELD_OUT_SEED_BASE = 900_000  # far from any collect seed (seed·10000 + i for seed < 90)
 
 

@@ -17,6 +17,7 @@ from gazedrive.sim.camera import HUD_FRACTION, TopDownCamera, zoom_at
 ENV_ID = "CarRacing-v3"
 FPS = 50.0
 DEFAULT_MAX_STEPS = 1000
+ROAD_HALF_WIDTH = 40 / 6  # CarRacing's TRACK_WIDTH, world units from the centre line
 
 
 def make_env(max_steps: int = DEFAULT_MAX_STEPS, render_mode: str | None = None) -> gym.Env:

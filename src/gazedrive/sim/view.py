@@ -13,6 +13,8 @@ from dataclasses import asdict
 
 import numpy as np
 
+from gazedrive.errors import GazedriveError
+from gazedrive.sim.base import Camera
 from gazedrive.sim.camera import TopDownCamera
 from gazedrive.sim.env import CarRacingSimulator
 from gazedrive.sim.hood import HoodCamera, HoodRenderer
@@ -27,6 +29,18 @@ def make_camera(camera: str, frame_size: int = 96) -> TopDownCamera | HoodCamera
 def camera_params(camera: str, frame_size: int = 96) -> dict:
     """What the later stages need to rebuild the camera (stored in info.json)."""
     return {"kind": camera, **asdict(make_camera(camera, frame_size))}
+
+
+def camera_for(info: dict) -> Camera:
+    """The camera that rendered a dataset's frames (from meta/info.json)."""
+    height, width = (info.get("frame_shape") or [96, 96, 3])[:2]
+    name = info.get("camera", "top")
+    if name == "top":
+        return TopDownCamera(int(width), int(height))
+    if name == "hood":
+        params = {k: v for k, v in (info.get("camera_params") or {}).items() if k != "kind"}
+        return HoodCamera(**{"width": int(width), "height": int(height), **params})
+    raise GazedriveError(f"meta/info.json: no projection for camera {name!r}; known: 'top', 'hood'")
 
 
 class CameraView:
