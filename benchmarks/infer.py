@@ -33,8 +33,9 @@ import torch
 
 from gazedrive.models.autotasksal import Net1
 from gazedrive.models.driver import Driver
+from gazedrive.models.export import export_onnx
 from gazedrive.models.fast import fast_pipeline
-from gazedrive.models.pipeline import Pipeline, export_onnx
+from gazedrive.models.pipeline import Pipeline
 from gazedrive.models.roadsal import RoadSal
 
 NAMES = {"model1": "raw", "model2": "roadsal", "model3": "autotasksal"}

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import asdict
+
 import numpy as np
 import pytest
 
@@ -14,6 +16,7 @@ from gazedrive.eval.closed_loop import (
     held_out_seeds,
     summarise,
 )
+from gazedrive.sim.lockstep import DriveSpec, run_drives
 
 
 class StraightPolicy:
@@ -22,8 +25,32 @@ class StraightPolicy:
     def reset(self, sim) -> None:
         pass
 
-    def act(self, frame: np.ndarray) -> np.ndarray:
+    def act(self, frame: np.ndarray, speed: float) -> np.ndarray:
         return np.array([0.0, 0.5, 0.0])
+
+
+def road_follower(frame: np.ndarray, speed: float) -> np.ndarray:
+    """A fixed pixel policy: steer towards the grey road pixels ahead, hold ~30 units/s.
+    Its actions depend on the frame and the speed only, so a drive is reproducible."""
+    rows = frame[40:70].astype(np.int16)
+    grey = (np.abs(rows[..., 0] - rows[..., 1]) < 12) & (rows[..., 0] > 80) & (rows[..., 0] < 130)
+    cols = np.nonzero(grey)[1]
+    steer = 0.0 if len(cols) == 0 else float(np.clip((cols.mean() - 48) / 20, -1, 1))
+    return np.array([steer, 0.3 if speed < 30 else 0.0, 0.0], np.float32)
+
+
+class FollowerPolicy:
+    """``road_follower`` with the one-track policy interface."""
+
+    def reset(self, sim) -> None:
+        pass
+
+    def act(self, frame: np.ndarray, speed: float) -> np.ndarray:
+        return road_follower(frame, speed)
+
+
+def batch_follower(frames: np.ndarray, speeds: np.ndarray) -> np.ndarray:
+    return np.stack([road_follower(f, s) for f, s in zip(frames, speeds, strict=True)])
 
 
 def test_distance_to_centre_line_by_hand():
@@ -42,12 +69,31 @@ def test_oracle_drives_on_the_road_and_a_blind_policy_does_not():
     assert good.lap_fraction > bad.lap_fraction and good.reward > bad.reward
 
 
-def test_parallel_evaluation_matches_serial():
+def test_lockstep_gives_the_one_track_results_for_a_fixed_policy():
+    """Three tracks of different lengths stepped together (two worker processes, and in
+    this process) give exactly what driving each track alone gives."""
+    seeds, steps = held_out_seeds(3), [120, 90, 60]
+    alone = [
+        asdict(drive(FollowerPolicy(), s, max_steps=n)) for s, n in zip(seeds, steps, strict=True)
+    ]
+    specs = [DriveSpec(seed=s, max_steps=n) for s, n in zip(seeds, steps, strict=True)]
+    local = run_drives(specs, batch_follower, workers=1, progress=False)
+    parallel = run_drives(specs, batch_follower, workers=2, progress=False)
+    for a, b, c in zip(alone, local, parallel, strict=True):
+        assert b == c
+        assert {k: b[k] for k in a} == a
+    assert [r["steps"] for r in local] == steps
+    assert len({r["reward"] for r in local}) == 3  # three different drives
+
+
+def test_lockstep_oracle_matches_the_one_track_oracle():
     seeds = held_out_seeds(2)
-    serial = evaluate_closed_loop(OraclePolicy, seeds, max_steps=100, workers=1, progress=False)
-    parallel = evaluate_closed_loop(OraclePolicy, seeds, max_steps=100, workers=2, progress=False)
-    assert serial == parallel
-    s = summarise(serial)
+    alone = [asdict(drive(OraclePolicy(), s, max_steps=100)) for s in seeds]
+    batched = evaluate_closed_loop(None, seeds, max_steps=100, workers=2, progress=False)
+    same = [k for k in alone[0] if k != "oracle_steps"]  # counted by the lockstep only
+    assert [{k: r[k] for k in same} for r in batched] == [{k: a[k] for k in same} for a in alone]
+    assert all(r["oracle_steps"] == r["steps"] == 100 for r in batched)
+    s = summarise(batched)
     assert s["tracks"] == 2 and 0 < s["lap_fraction"] < 1
 
 
@@ -60,7 +106,7 @@ class ReplayPolicy:
     def reset(self, sim) -> None:
         self.seen.clear()
 
-    def act(self, frame: np.ndarray) -> np.ndarray:
+    def act(self, frame: np.ndarray, speed: float) -> np.ndarray:
         self.seen.append(frame)
         return self.actions[len(self.seen) - 1]
 

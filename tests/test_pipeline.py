@@ -120,8 +120,8 @@ def test_pipeline_needs_a_driver_run(data, tmp_path_factory, tmp_path):
 def test_other_frame_sizes_reach_the_models_as_96_pixels_the_same_way():
     """Hood frames (any size, HUD rows from the dataset) are reduced to 96×96 identically by
     the training loader (uint8 in memory) and by the pipeline (float path)."""
+    from gazedrive.data.frames import frames_to_input, model_frames
     from gazedrive.models.driver import Driver
-    from gazedrive.models.pipeline import frames_to_input, model_frames
 
     frames = np.random.default_rng(1).integers(0, 256, (3, 128, 128, 3), dtype=np.uint8)
     for hud in (0, 16):
@@ -134,7 +134,7 @@ def test_other_frame_sizes_reach_the_models_as_96_pixels_the_same_way():
 
 
 def test_roadsal_map_normalisation_peak_one_and_floor():
-    from gazedrive.models.pipeline import roadsal_attention
+    from gazedrive.models.attention import roadsal_attention
 
     raw = torch.zeros(2, 48, 48)
     raw[0, 10:12, 20:22] = 5.0  # a salient 2×2 block (its inner pixels stay 1 after upsampling)

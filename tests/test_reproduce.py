@@ -27,16 +27,18 @@ def test_reproduce_test_scale_runs_every_stage_and_resumes(tmp_path, capsys):
     results = json.loads((out / "eval" / "results.json").read_text())
     assert set(results["offline"]["table"]) == {"Model1", "Model2", "Model3"}
     assert set(results["saliency"]["models"]) == {"RoadSal", "Net1"}
-    assert {"Oracle", "Model1", "Model2", "Model3"} <= set(results["closed_loop"]["drivers"])
+    drivers = {"Oracle", "Model1", "Model2", "Model3", "Model1 speed+DAgger"}
+    assert drivers <= set(results["closed_loop"]["drivers"])
     numbers = _finite_numbers(results)
     assert numbers and all(math.isfinite(x) for x in numbers)
     report = (out / "report" / "report.md").read_text()
-    for section in ("Table 1", "Saliency metrics", "Closed-loop", "Training curves", "look at"):
+    sections = ("Table 1", "Saliency metrics", "Closed-loop", "DAgger", "Training curves", "look at")
+    for section in sections:
         assert section in report
-    for figure in ("mse.png", "closed_loop.png", "training.png", "attention.png"):
+    for figure in ("mse.png", "closed_loop.png", "dagger.png", "training.png", "attention.png"):
         assert (out / "report" / "figures" / figure).stat().st_size > 1000
     html = (out / "report" / "report.html").read_text()
-    assert html.count("data:image/png;base64,") == 4
+    assert html.count("data:image/png;base64,") == 5
     # Table 1's numbers in the report are the computed ones.
     m1 = results["offline"]["table"]["Model1"]["ci"]["mean"]["mean"]
     assert f"{m1:.5f}" in report
@@ -44,7 +46,7 @@ def test_reproduce_test_scale_runs_every_stage_and_resumes(tmp_path, capsys):
     capsys.readouterr()
     assert main(["reproduce", "--scale", "test", "--out", str(out)]) == 0
     err = capsys.readouterr().err
-    assert err.count("skipped (complete") == 11 and "running" not in err
+    assert err.count("skipped (complete") == 13 and "running" not in err
     timings = json.loads((out / "timings.json").read_text())
     assert all(t["skipped"] for t in timings.values())
     # Every scale records through the hood camera, and closed loop drove through it too.
@@ -62,3 +64,11 @@ def test_reproduce_test_scale_runs_every_stage_and_resumes(tmp_path, capsys):
     assert first.shape == (96 * 3, (96 * 2 + 2) * 3, 3)
     sky = first[:20, : 96 * 3].reshape(-1, 3).astype(int).mean(0)
     assert sky[2] > sky[0] + 40  # blue above the horizon: a hood frame, not top-down grass
+
+    # The driving section's driver was given the speed: drive --model says so and shows it.
+    run = out / "runs" / "seed_0" / "model1_dagger"
+    assert main(["drive", "--model", str(run), "--max-steps", "20", "--video", str(gif)]) == 0
+    assert "speed given to the driver: mean" in capsys.readouterr().out
+    with Image.open(gif) as image:
+        shown = np.asarray(image.convert("RGB"))
+    assert shown.shape == (96 * 3 + 18, (96 * 2 + 2) * 3, 3)  # + the speed strip below

@@ -14,6 +14,8 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+from gazedrive.errors import GazedriveError
+
 TMP_PREFIX = ".tmp-"
 
 
@@ -72,3 +74,22 @@ def remove_stale_temporaries(folder: str | os.PathLike[str]) -> int:
     for p in stale:
         p.unlink()
     return len(stale)
+
+
+def read_json(path: str | os.PathLike[str], what: str = "JSON file") -> dict[str, Any]:
+    """Read a JSON object, or raise a one-line GazedriveError naming the file and ``what``
+    was expected (missing, unreadable, not UTF-8, not JSON, or not an object)."""
+    path = Path(path)
+    try:
+        value = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError as exc:
+        raise GazedriveError(f"{path}: missing (expected {what})") from exc
+    except (OSError, UnicodeDecodeError) as exc:
+        raise GazedriveError(f"{path}: cannot read {what} ({exc})") from exc
+    except json.JSONDecodeError as exc:
+        raise GazedriveError(f"{path}: invalid JSON in {what} ({exc})") from exc
+    if not isinstance(value, dict):
+        raise GazedriveError(
+            f"{path}: {what} must be a JSON object, got {type(value).__name__}"
+        )
+    return value

@@ -19,11 +19,13 @@ from gazedrive.errors import GazedriveError
 VERB_ORDER = (
     "collect",
     "info",
+    "view",
     "drive",
     "gaze",
     "sync",
     "salmaps",
     "train",
+    "dagger",
     "evaluate",
     "report",
     "reproduce",
@@ -42,7 +44,7 @@ Attention-guided behavioral cloning for autonomous driving.
 
 Pipeline (each verb reads the folder the previous one wrote):
   collect  → gaze synth | gaze import-ogama | gaze record-tobii | drive --human
-  → sync → salmaps → train roadsal | driver | autotasksal → evaluate → report
+  → sync → salmaps → train roadsal | driver | autotasksal → dagger → evaluate → report
 `gazedrive reproduce` runs all of it with defaults.
 """
 

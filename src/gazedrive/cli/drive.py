@@ -65,11 +65,13 @@ def run_model(args: argparse.Namespace) -> int:
     from gazedrive.eval.watch import watch
 
     seed = held_out_seeds(1)[0] if args.seed is None else args.seed
-    r = watch(args.model, seed, args.max_steps, args.video, camera=args.camera)
+    r, speed = watch(args.model, seed, args.max_steps, args.video, camera=args.camera)
     print(
         f"track {seed}: reward {r.reward:.1f}, lap {r.lap_fraction:.0%} "
         f"({'finished' if r.lap_finished else 'not finished'}), off road {r.off_road_fraction:.0%}, "
-        f"{r.steps} steps" + (f"; video {args.video}" if args.video else "")
+        f"{r.steps} steps"
+        + (f"; video {args.video}" if args.video else "")
+        + (f"; speed given to the driver: mean {speed:.1f} units/s" if speed else "")
     )
     return 0
 

@@ -39,7 +39,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from gazedrive.errors import GazedriveError
-    from gazedrive.models.pipeline import Pipeline, check_onnx, export_onnx
+    from gazedrive.models.export import check_onnx, export_onnx
+    from gazedrive.models.pipeline import Pipeline
 
     pipeline = Pipeline.from_run(args.run)
     export_onnx(pipeline, Path(args.out), opset=args.opset)

@@ -20,6 +20,7 @@ examples:
   gazedrive train driver  --data DS --input roadsal --roadsal runs/roadsal --out runs/model2
   gazedrive train autotasksal --data DS --net2 runs/model1 --out runs/net1
   gazedrive train driver  --data DS --input autotasksal --net1 runs/net1 --out runs/model3
+  gazedrive train driver  --data DS --speed-input --out runs/model1s  # Model1 given the speed
   gazedrive train driver  --out runs/model1 --resume                   # continue after a kill
   torchrun --standalone --nproc-per-node 2 -m gazedrive.cli train driver --data DS --out runs/m1
 
@@ -121,6 +122,21 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="Model2: multiply by floor + (1 − floor)·map, the map ÷ its max (default 0: the "
         "paper's pure product, which blanks all but the salient blob; 0.25 keeps some context)",
     )
+    d.add_argument(
+        "--speed-input",
+        action="store_const",
+        const=True,
+        help="also give the driver the car's measured speed (a frame with the HUD masked does "
+        "not show it; conditional imitation learning feeds it to the FC part)",
+    )
+    d.add_argument(
+        "--speed-head",
+        action="store_const",
+        const=True,
+        help="auxiliary head predicting the speed from the image features (against inertia)",
+    )
+    d.add_argument("--speed-loss-weight", type=float, help="weight of the speed head's loss (0.1)")
+    d.add_argument("--init", help="start from this driver run's weights (same architecture)")
     a = tasks.add_parser(
         "autotasksal",
         help="Net1 against a frozen Net2: λ1·LOSS1 + λ2·LOSS2 (eq. 5)",
@@ -163,6 +179,10 @@ OPTION_NAMES = (
     "lambda2",
     "loss1",
     "roadsal_floor",
+    "speed_input",
+    "speed_head",
+    "speed_loss_weight",
+    "init",
 )
 
 

@@ -2,7 +2,7 @@
 
 Training reads whole episodes once into uint8 tensors (HUD rows already zero) and indexes
 them by batch; the float conversion happens per batch (see
-:func:`gazedrive.models.pipeline.frames_to_input`). There is no per-item ``__getitem__`` in
+:func:`gazedrive.data.frames.frames_to_input`). There is no per-item ``__getitem__`` in
 the hot path: a batch is one ``index_select`` per tensor.
 
 Splits are by episode. Episodes whose split is ``"test"`` are never loaded by training;
@@ -29,11 +29,10 @@ import torch.nn.functional as F
 from tqdm import tqdm
 
 from gazedrive import constants as K
+from gazedrive.data.frames import hud_rows, model_frames
 from gazedrive.data.store import DatasetReader, episode_name
 from gazedrive.errors import GazedriveError
 from gazedrive.io import TMP_PREFIX
-from gazedrive.models.pipeline import model_frames
-from gazedrive.sim.env import hud_rows
 
 SALMAP_KEYS = K.SALMAP_KEYS
 
@@ -59,17 +58,24 @@ def load_driving(
     reader: DatasetReader, episodes: list[int], progress: bool = False
 ) -> dict[str, torch.Tensor]:
     """frames uint8 (N, 96, 96, 3) as the models see them (HUD zeroed, resized when the
-    camera renders another size), actions float32 (N, 3), episode int32."""
+    camera renders another size), actions float32 (N, 3), the car's measured speed float32
+    (N,) in world units/s, episode int32."""
     rows = dataset_hud_rows(reader)
-    frames, actions, ids = [], [], []
+    frames, actions, speeds, ids = [], [], [], []
     for i in tqdm(episodes, desc="loading episodes", disable=not progress, leave=False):
         ep = reader.load_episode(i)
+        if K.SPEED not in ep.table.columns:
+            raise GazedriveError(
+                f"{reader.root / K.DATA_DIR / episode_name(i)}.parquet: missing column {K.SPEED!r}"
+            )
         frames.append(model_frames(ep.frames, rows))
         actions.append(ep.actions)
+        speeds.append(ep.table[K.SPEED].to_numpy(np.float32))
         ids.append(np.full(len(ep.frames), i, np.int32))
     return {
         "frames": torch.cat(frames),
         "actions": torch.from_numpy(np.concatenate(actions).astype(np.float32)),
+        "speed": torch.from_numpy(np.concatenate(speeds)),
         "episode": torch.from_numpy(np.concatenate(ids)),
     }
 

@@ -25,13 +25,19 @@ from gazedrive.data.datasets import SalmapsReader
 from gazedrive.data.store import DatasetReader
 from gazedrive.errors import GazedriveError
 from gazedrive.eval import saliency_eval as S
-from gazedrive.eval.closed_loop import OraclePolicy, evaluate_closed_loop, held_out_seeds
+from gazedrive.eval.closed_loop import evaluate_closed_loop, held_out_seeds
 from gazedrive.eval.offline import ACTIONS, evaluate_run
 from gazedrive.eval.stats import bootstrap_ci, paired_difference
 from gazedrive.io import atomic_path, write_json
 from gazedrive.models.pipeline import Pipeline
 
 DRIVERS = {"Model1": "model1", "Model2": "model2", "Model3": "model3"}
+# The driving section (beyond the paper): the same drivers given the speed, after DAgger.
+DRIVING = {
+    "Model1 speed+DAgger": "model1_dagger",
+    "Model2 speed+DAgger": "model2_dagger",
+    "Model3 speed+DAgger": "model3_dagger",
+}
 ATTENTION = {"RoadSal": "roadsal", "Net1": "net1"}
 PAPER_TABLE1 = {"Model1": 0.01369, "Model2": 0.01145, "Model3": 0.034}
 
@@ -43,24 +49,6 @@ class EvaluateConfig(StageConfig):
     workers: int = 2
     saliency_stride: int = 5  # score every n-th test frame: neighbours are near-copies
     samples: int = 4  # frames kept for the report's attention figure
-
-
-class PipelinePolicy:
-    """Closed-loop policy of one driver run; picklable, loads its weights in the worker."""
-
-    def __init__(self, run: str) -> None:
-        self.run = run
-        self.pipeline: Pipeline | None = None
-
-    def __call__(self) -> PipelinePolicy:  # a factory for evaluate_closed_loop
-        return PipelinePolicy(self.run)
-
-    def reset(self, sim) -> None:
-        if self.pipeline is None:
-            self.pipeline = Pipeline.from_run(self.run)
-
-    def act(self, frame: np.ndarray) -> np.ndarray:
-        return self.pipeline.act(frame)
 
 
 def discover_runs(runs_root: Path) -> dict[int, dict[str, Path]]:
@@ -148,16 +136,14 @@ def closed_loop(
     steps, workers = config.closed_loop_steps, config.workers
     view = {"camera": camera, "frame_size": frame_size}
     out = {"track_seeds": seeds, "max_steps": steps, "drivers": {}, **view}
-    oracle = evaluate_closed_loop(
-        OraclePolicy, seeds, steps, workers, desc="closed loop Oracle", **view
-    )
+    oracle = evaluate_closed_loop(None, seeds, steps, workers, desc="closed loop Oracle", **view)
     out["drivers"]["Oracle"] = {"per_seed": [{"seed": None, **_mean(oracle)}], "drives": oracle}
-    for name, folder in DRIVERS.items():
+    for name, folder in {**DRIVERS, **DRIVING}.items():
         per_seed = []
         for seed, r in sorted(runs.items()):
             if folder in r:
                 drives = evaluate_closed_loop(
-                    PipelinePolicy(str(r[folder])),
+                    Pipeline.from_run(r[folder]).act,
                     seeds,
                     steps,
                     workers,

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gazedrive import constants as K
 from gazedrive.data.store import DatasetReader
 from gazedrive.models.pipeline import Pipeline
 
@@ -25,8 +26,10 @@ def predict_episodes(
     predicted, target = [], []
     for index in episodes:
         episode = reader.load_episode(index)
+        speed = episode.table[K.SPEED].to_numpy(np.float32)
         for start in range(0, len(episode.frames), batch_size):
-            predicted.append(pipeline.act(episode.frames[start : start + batch_size]))
+            window = slice(start, start + batch_size)
+            predicted.append(pipeline.act(episode.frames[window], speed[window]))
         target.append(episode.actions)
     return np.concatenate(predicted), np.concatenate(target)
 

@@ -23,21 +23,28 @@ class RecordingPolicy:
         self.pipeline, self.every, self.step = pipeline, every, 0
         self.frames: list[np.ndarray] = []
         self.maps: list[np.ndarray | None] = []
+        self.speeds: list[float] = []  # of the frames kept for the video
+        self.all_speeds: list[float] = []
 
     def reset(self, sim) -> None:
         self.step = 0
 
-    def act(self, frame: np.ndarray) -> np.ndarray:
+    def act(self, frame: np.ndarray, speed: float) -> np.ndarray:
+        self.all_speeds.append(float(speed))
         if self.step % self.every == 0:
             self.frames.append(frame)
+            self.speeds.append(float(speed))
             att = self.pipeline.attention_map(frame[None])
             self.maps.append(None if att is None else att[0])
         self.step += 1
-        return self.pipeline.act(frame)
+        return self.pipeline.act(frame, speed)
 
 
-def compose(frame: np.ndarray, attention: np.ndarray | None, zoom: int = 3) -> np.ndarray:
-    """Frame and attention overlay side by side, uint8, each scaled up by ``zoom``."""
+def compose(
+    frame: np.ndarray, attention: np.ndarray | None, zoom: int = 3, speed: float | None = None
+) -> np.ndarray:
+    """Frame and attention overlay side by side, uint8, each scaled up by ``zoom``; with
+    ``speed``, a strip below them shows the speed the driver was given."""
     left = frame.astype(np.float32) / 255
     right = left.copy()
     if attention is not None:
@@ -45,7 +52,24 @@ def compose(frame: np.ndarray, attention: np.ndarray | None, zoom: int = 3) -> n
         right = (1 - a) * right + a * np.array([1.0, 0.0, 0.0])
     both = np.concatenate([left, np.ones((frame.shape[0], 2, 3)), right], axis=1)
     both = np.kron(both, np.ones((zoom, zoom, 1)))
-    return (np.clip(both, 0, 1) * 255).astype(np.uint8)
+    image = (np.clip(both, 0, 1) * 255).astype(np.uint8)
+    if speed is None:
+        return image
+    return speed_strip(image, speed)
+
+
+def speed_strip(image: np.ndarray, speed: float, top: float = 100.0) -> np.ndarray:
+    """``image`` with a strip below it: the speed as text and as a bar (0..``top`` units/s).
+    Drawn outside the frame: the driver never sees it (the HUD stays masked)."""
+    from PIL import ImageDraw
+
+    height, width = 18, image.shape[1]
+    strip = Image.new("RGB", (width, height), (20, 20, 20))
+    draw = ImageDraw.Draw(strip)
+    bar = round(min(max(speed / top, 0.0), 1.0) * (width - 110))
+    draw.rectangle([105, 5, 105 + bar, height - 5], fill=(80, 200, 80))
+    draw.text((4, 3), f"speed {speed:5.1f}", fill=(255, 255, 255))
+    return np.concatenate([image, np.asarray(strip)], axis=0)
 
 
 def watch(
@@ -55,9 +79,10 @@ def watch(
     video: str | Path | None = None,
     every: int = 2,
     camera: str | None = None,
-) -> DriveResult:
+) -> tuple[DriveResult, float | None]:
     """Drive track ``seed`` with the run's pipeline, seeing the camera it was trained on
-    (or ``camera``); write a GIF to ``video`` if given."""
+    (or ``camera``); write a GIF to ``video`` if given. Returns the drive's result and, for
+    a driver given the speed, the mean speed it was given (the GIF shows it per frame)."""
     pipeline = Pipeline.from_run(run)
     policy = RecordingPolicy(pipeline, every if video else 10**9)
     camera = camera or pipeline.camera
@@ -65,7 +90,8 @@ def watch(
     result = drive(policy, seed, max_steps, camera, size)
     if video:
         images = [
-            Image.fromarray(compose(f, m)) for f, m in zip(policy.frames, policy.maps, strict=True)
+            Image.fromarray(compose(f, m, speed=v if pipeline.takes_speed else None))
+            for f, m, v in zip(policy.frames, policy.maps, policy.speeds, strict=True)
         ]
         with atomic_path(Path(video)) as tmp:
             images[0].save(
@@ -76,4 +102,5 @@ def watch(
                 duration=int(1000 * every / 50),
                 loop=0,
             )
-    return result
+    speeds = policy.all_speeds
+    return result, (float(np.mean(speeds)) if pipeline.takes_speed and speeds else None)

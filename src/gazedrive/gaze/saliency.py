@@ -23,12 +23,12 @@ from tqdm import tqdm
 
 from gazedrive import constants as K
 from gazedrive.config import StageConfig
+from gazedrive.data.frames import HUD_FRACTION
 from gazedrive.data.store import DatasetReader, episode_name
 from gazedrive.errors import GazedriveError
 from gazedrive.gaze.debias import central_bias_crops
 from gazedrive.gaze.sync import latest_sync, load_sync
 from gazedrive.io import atomic_path
-from gazedrive.sim.camera import HUD_FRACTION
 
 MAP_KEYS = K.SALMAP_KEYS
 

@@ -97,9 +97,11 @@ class AutoTaskSal(nn.Module):
         self.net2.eval()  # Net2's weights are fixed (no dropout / norm layers either way)
         return self
 
-    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(
+        self, x: torch.Tensor, speed: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         attention = self.net1(x)
-        return attention, self.net2(x * attention)
+        return attention, self.net2(x * attention, speed)
 
     def losses(
         self,
@@ -108,14 +110,21 @@ class AutoTaskSal(nn.Module):
         lambda1: float,
         lambda2: float,
         loss1_kind: str = "mean",
+        speed: torch.Tensor | None = None,
+        visible_rows: int | None = None,
+        reduction: str = "mean",
     ) -> dict[str, torch.Tensor]:
-        """Eq. 3–5 on one batch: total, loss1, loss2 (action MSE) and the kept fraction."""
-        attention, predicted = self(x)
-        loss1 = attention_loss(attention, loss1_kind)
-        loss2 = action_mse(predicted, actions)
+        """Eq. 3–5 on one batch: total, loss1, loss2 (action MSE) and the kept fraction of
+        the ``visible_rows`` top rows (the HUD rows are zero in every input)."""
+        attention, predicted = self(x, speed)
+        attention = attention.float()
+        loss1 = attention_loss(attention, loss1_kind, reduction)
+        loss2 = action_mse(predicted, actions, reduction)
         return {
             "loss": lambda1 * loss1 + lambda2 * loss2,
             "loss1": loss1,
             "loss2": loss2,
-            "kept": kept_fraction(attention.detach()),
+            "kept": kept_fraction(
+                attention.detach(), visible_rows=visible_rows, reduction=reduction
+            ),
         }

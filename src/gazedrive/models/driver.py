@@ -17,6 +17,16 @@ or by Net1's map (Model3). It does not give the architecture; we use a PilotNet-
 Parameters: 1 824 + 21 636 + 43 248 + 27 712 + 36 928 + 160 100 + 5 050 + 510 + 33 = 297 041.
 The output is linear (MSE regression, eq. 4); the inference pipeline clips it to the action
 space.
+
+Beyond the paper (``speed_input``): a single frame with the HUD masked does not show how fast
+the car goes, yet the oracle's throttle and brake depend on it. As in conditional imitation
+learning (Codevilla et al. 2018), the car's measured speed, divided by ``SPEED_SCALE``, goes
+through a small measurement layer (1 → 16, ReLU) whose output is concatenated with the
+flattened convolution features before the first FC layer. ``speed_head`` adds a linear head
+that predicts the speed from the convolution features alone (Codevilla et al. 2019): its
+auxiliary loss makes the image features carry speed, against the "inertia" problem where a
+driver that is given the speed learns to keep doing what it did. With both off, the driver
+is exactly the paper-style one above (same parameters, same initialisation).
 """
 
 from __future__ import annotations
@@ -31,6 +41,8 @@ from gazedrive.config import StageConfig
 
 # (out_channels, kernel, stride) of the five convolutions.
 PILOTNET_CONVS = ((24, 5, 2), (36, 5, 2), (48, 5, 2), (64, 3, 1), (64, 3, 1))
+SPEED_SCALE = 100.0  # world units/s: the oracle's top speed, so normalised speed is ~[0, 1]
+SPEED_FEATURES = 16  # width of the measurement layer
 
 
 @dataclass(frozen=True)
@@ -38,6 +50,8 @@ class DriverConfig(StageConfig):
     input_size: int = 96
     hidden: tuple[int, int, int] = (100, 50, 10)
     outputs: int = 3
+    speed_input: bool = False  # feed the measured speed to the FC part
+    speed_head: bool = False  # auxiliary head predicting the speed from the image features
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
@@ -53,8 +67,14 @@ class DriverConfig(StageConfig):
         return side
 
 
+def normalise_speed(speed: torch.Tensor) -> torch.Tensor:
+    """Speed in world units/s (N,) → the driver's (N, 1) input."""
+    return (speed.float() / SPEED_SCALE).reshape(-1, 1)
+
+
 class Driver(nn.Module):
-    """Frame (N, 3, 96, 96) in [0, 1] → actions (N, 3): steer, gas, brake."""
+    """Frame (N, 3, 96, 96) in [0, 1] (and, with ``speed_input``, the speed (N,) in world
+    units/s) → actions (N, 3): steer, gas, brake."""
 
     def __init__(self, config: DriverConfig | None = None) -> None:
         super().__init__()
@@ -64,19 +84,36 @@ class Driver(nn.Module):
             convs.append(nn.Conv2d(in_ch, out_ch, kernel, stride=stride))
             in_ch = out_ch
         self.convs = nn.ModuleList(convs)
-        width = in_ch * config.conv_output_side() ** 2
+        width = features = in_ch * config.conv_output_side() ** 2
+        # Created only when asked for, so the paper-style driver's initialisation is unchanged.
+        self.speed_in = nn.Linear(1, SPEED_FEATURES) if config.speed_input else None
+        if config.speed_input:
+            width += SPEED_FEATURES
         fcs = []
         for units in config.hidden:
             fcs.append(nn.Linear(width, units))
             width = units
         self.fcs = nn.ModuleList(fcs)
         self.head = nn.Linear(width, config.outputs)
+        self.speed_out = nn.Linear(features, 1) if config.speed_head else None
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    def predict(
+        self, x: torch.Tensor, speed: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """Actions (N, 3) and, with ``speed_head``, the predicted normalised speed (N,)."""
         x = x * 2.0 - 1.0
         for conv in self.convs:
             x = F.relu(conv(x))
-        x = x.flatten(1)
+        features = x.flatten(1)
+        x = features
+        if self.speed_in is not None:
+            if speed is None:
+                raise ValueError("this driver takes the car's speed: pass speed (N,)")
+            x = torch.cat([x, F.relu(self.speed_in(normalise_speed(speed).to(x.dtype)))], 1)
         for fc in self.fcs:
             x = F.relu(fc(x))
-        return self.head(x)
+        predicted_speed = None if self.speed_out is None else self.speed_out(features)[:, 0]
+        return self.head(x), predicted_speed
+
+    def forward(self, x: torch.Tensor, speed: torch.Tensor | None = None) -> torch.Tensor:
+        return self.predict(x, speed)[0]

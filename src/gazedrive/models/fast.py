@@ -33,9 +33,10 @@ import numpy as np
 import torch
 from torch import nn
 
+from gazedrive.data.frames import frames_batch
 from gazedrive.models.autotasksal import Net1, attention_from_logits
 from gazedrive.models.driver import Driver
-from gazedrive.models.pipeline import Pipeline, frames_batch
+from gazedrive.models.pipeline import Pipeline
 
 ENGINE = "x86"
 CALIBRATION_BATCH = 32
@@ -145,6 +146,11 @@ def fast_pipeline(pipeline: Pipeline, calibration_frames: np.ndarray) -> FastPip
         )
     if len(frames) == 0:
         raise ValueError("int8 calibration needs at least one frame")
+    if pipeline.takes_speed:
+        raise ValueError(
+            "the int8 pipeline covers frame-only drivers; drivers given the speed run fp32 "
+            "(Pipeline) or ONNX Runtime (gazedrive export)"
+        )
     quantized = copy.deepcopy(pipeline).eval()
     raw = torch.from_numpy(np.ascontiguousarray(frames))
     with torch.no_grad():

@@ -1,12 +1,19 @@
-"""The paper's loss functions as small pure functions of tensors.
+"""The paper's loss functions as small pure functions of tensors: the one definition that
+training (``gazedrive.train.tasks``) calls and the by-hand tests check.
 
 - :func:`cosine_loss` — eq. 2, RoadSal's loss: minus the cosine between the flattened
-  predicted and actual saliency maps, averaged over the batch.
+  predicted and actual saliency maps.
 - :func:`action_mse` — eq. 4 / eq. 6: squared error of steering, throttle and brake,
-  averaged over the three actions (and the batch).
+  averaged over the three actions.
 - :func:`attention_loss` — eq. 3, AutoTaskSal's LOSS1: the mean attention value; the text
   beside eq. 3 says "average of square", available as ``kind="mean_square"``.
-- :func:`kept_fraction` — share of pixels with attention above a threshold (0.5).
+- :func:`kept_fraction` — share of pixels with attention above a threshold (0.5), over the
+  rows a driver can see (the HUD rows are zero in every input and are left out).
+- :func:`speed_loss` — the auxiliary speed-prediction head's squared error (Codevilla et
+  al. 2019), in normalised speed units.
+
+Every function takes ``reduction``: ``"mean"`` (the batch mean, the paper's loss) or
+``"none"`` (one value per sample, which the training loop sums and all-reduces itself).
 """
 
 from __future__ import annotations
@@ -14,10 +21,21 @@ from __future__ import annotations
 import torch
 
 LOSS1_KINDS = ("mean", "mean_square")
+REDUCTIONS = ("mean", "none")
 
 
-def cosine_loss(predicted: torch.Tensor, actual: torch.Tensor, eps: float = 1e-8) -> torch.Tensor:
-    """Eq. 2: ``-(PSM · ASM) / (‖PSM‖ ‖ASM‖)`` per map, averaged over the batch.
+def _reduce(per_sample: torch.Tensor, reduction: str) -> torch.Tensor:
+    if reduction == "none":
+        return per_sample
+    if reduction == "mean":
+        return per_sample.mean()
+    raise ValueError(f"reduction must be one of {', '.join(REDUCTIONS)}, got {reduction!r}")
+
+
+def cosine_loss(
+    predicted: torch.Tensor, actual: torch.Tensor, eps: float = 1e-8, reduction: str = "mean"
+) -> torch.Tensor:
+    """Eq. 2: ``-(PSM · ASM) / (‖PSM‖ ‖ASM‖)`` per map.
 
     Both inputs are (N, ...) and are flattened per sample. ``eps`` only guards an all-zero
     map; such targets are filtered out before training (frames without valid gaze).
@@ -26,29 +44,52 @@ def cosine_loss(predicted: torch.Tensor, actual: torch.Tensor, eps: float = 1e-8
     a = actual.reshape(actual.shape[0], -1).float()
     dot = (p * a).sum(1)
     norms = p.norm(dim=1) * a.norm(dim=1)
-    return -(dot / norms.clamp_min(eps)).mean()
+    return _reduce(-(dot / norms.clamp_min(eps)), reduction)
 
 
-def action_mse(predicted: torch.Tensor, actual: torch.Tensor) -> torch.Tensor:
-    """Eq. 4: ``((Sp-Sg)² + (Tp-Tg)² + (Bp-Bg)²) / 3``, averaged over the batch."""
-    return (predicted.float() - actual.float()).pow(2).mean()
+def action_mse(
+    predicted: torch.Tensor, actual: torch.Tensor, reduction: str = "mean"
+) -> torch.Tensor:
+    """Eq. 4: ``((Sp-Sg)² + (Tp-Tg)² + (Bp-Bg)²) / 3`` per sample."""
+    return _reduce((predicted.float() - actual.float()).pow(2).mean(1), reduction)
 
 
-def per_action_mse(predicted: torch.Tensor, actual: torch.Tensor) -> torch.Tensor:
-    """MSE of each action separately (steer, gas, brake): shape (3,)."""
-    return (predicted.float() - actual.float()).pow(2).mean(0)
+def per_action_mse(
+    predicted: torch.Tensor, actual: torch.Tensor, reduction: str = "mean"
+) -> torch.Tensor:
+    """Squared error of each action separately (steer, gas, brake): (3,) or (N, 3)."""
+    sq = (predicted.float() - actual.float()).pow(2)
+    if reduction not in REDUCTIONS:
+        raise ValueError(f"reduction must be one of {', '.join(REDUCTIONS)}, got {reduction!r}")
+    return sq if reduction == "none" else sq.mean(0)
 
 
-def attention_loss(attention: torch.Tensor, kind: str = "mean") -> torch.Tensor:
+def attention_loss(
+    attention: torch.Tensor, kind: str = "mean", reduction: str = "mean"
+) -> torch.Tensor:
     """LOSS1: eq. 3 (``"mean"``: Σ attention / (H·W)) or the text's mean of squares."""
-    a = attention.float()
+    a = attention.float().flatten(1)
     if kind == "mean":
-        return a.mean()
+        return _reduce(a.mean(1), reduction)
     if kind == "mean_square":
-        return a.pow(2).mean()
+        return _reduce(a.pow(2).mean(1), reduction)
     raise ValueError(f"LOSS1 kind must be one of {', '.join(LOSS1_KINDS)}, got {kind!r}")
 
 
-def kept_fraction(attention: torch.Tensor, threshold: float = 0.5) -> torch.Tensor:
-    """Fraction of attention values above ``threshold`` (the pixels the driver still sees)."""
-    return (attention > threshold).float().mean()
+def kept_fraction(
+    attention: torch.Tensor,
+    threshold: float = 0.5,
+    visible_rows: int | None = None,
+    reduction: str = "mean",
+) -> torch.Tensor:
+    """Fraction of attention values (N, 1, H, W) above ``threshold`` in the top
+    ``visible_rows`` rows (all rows when None): the pixels the driver still sees."""
+    a = attention if visible_rows is None else attention[..., :visible_rows, :]
+    return _reduce((a > threshold).float().flatten(1).mean(1), reduction)
+
+
+def speed_loss(
+    predicted: torch.Tensor, actual: torch.Tensor, reduction: str = "mean"
+) -> torch.Tensor:
+    """Squared error of the predicted normalised speed (N,) or (N, 1)."""
+    return _reduce((predicted.float().reshape(-1) - actual.float().reshape(-1)).pow(2), reduction)

@@ -27,7 +27,7 @@ layout-independent). ReLU after max pooling is the paper's order and costs a qua
 ReLU before it (the two commute: max and ReLU are both monotone).
 
 The raw output is a linear map (it can be negative; the cosine loss ignores its scale).
-:func:`gazedrive.models.pipeline.roadsal_attention` turns it into the [0, 1] map Model2
+:func:`gazedrive.models.attention.roadsal_attention` turns it into the [0, 1] map Model2
 multiplies with the frame.
 """
 

@@ -8,12 +8,12 @@ holds and what does not by the rule written beside it, not by hand.
 from __future__ import annotations
 
 import json
-import os
 import platform
 from pathlib import Path
 
 import numpy as np
 
+from gazedrive import machine
 from gazedrive.errors import GazedriveError
 from gazedrive.io import atomic_write
 from gazedrive.report import plots
@@ -44,6 +44,16 @@ def _curves(root: Path) -> dict[str, list[dict]]:
         path = root / "runs" / "seed_0" / folder / "metrics.jsonl"
         if path.is_file():
             curves[folder] = [json.loads(line) for line in path.read_text().splitlines() if line]
+    return curves
+
+
+def _dagger_curves(root: Path) -> dict[str, list[dict]]:
+    """{"model1_dagger seed 0": [round entries of dagger.json], ...} of every DAgger run."""
+    curves = {}
+    for path in sorted((root / "runs").glob("seed_*/*_dagger/dagger.json")):
+        rounds = json.loads(path.read_text())["rounds"]
+        if any(r.get("curve") for r in rounds):
+            curves[f"{path.parent.name} {path.parent.parent.name.replace('_', ' ')}"] = rounds
     return curves
 
 
@@ -85,14 +95,14 @@ def summary_lines(results: dict) -> list[str]:
     loop = results["closed_loop"]["drivers"]
     if "Oracle" in loop:
         ref = loop["Oracle"]["per_seed"][0]["lap_fraction"]
-        for name in MODELS:
-            if name in loop:
-                frac = loop[name]["ci"]["lap_fraction"]["mean"]
-                laps = loop[name]["ci"]["laps_finished"]["mean"]
-                lines.append(
-                    f"In closed loop **{name}** covers {frac:.0%} of a lap on average "
-                    f"(oracle {ref:.0%}) and finishes {laps:.0%} of the laps."
-                )
+        for name in (n for n in loop if n != "Oracle"):
+            frac = loop[name]["ci"]["lap_fraction"]["mean"]
+            laps = loop[name]["ci"]["laps_finished"]["mean"]
+            reward = loop[name]["ci"]["reward"]["mean"]
+            lines.append(
+                f"In closed loop **{name}** covers {frac:.0%} of a lap on average "
+                f"(oracle {ref:.0%}), finishes {laps:.0%} of the laps, mean reward {reward:.0f}."
+            )
     return lines
 
 
@@ -108,7 +118,7 @@ def build_report(root: str | Path) -> Path:
         scale = json.loads((root / "reproduce.json").read_text()).get("scale", {})
     doc.paragraph(
         f"Run folder `{root}`; scale `{scale.get('name', '?')}`, camera `{scale.get('camera', '?')}`; "
-        f"seeds {results['seeds']}; machine {platform.machine()}, {os.cpu_count()} cores. "
+        f"seeds {results['seeds']}; machine {platform.machine()}, CPU {machine.describe()}. "
         "Intervals are 95 % bootstrap intervals over training seeds."
     )
     doc.heading("Summary")
@@ -205,6 +215,16 @@ def build_report(root: str | Path) -> Path:
                 "lap fraction",
             ),
             "Fraction of the lap's tiles visited, 95 % CI over seeds.",
+        )
+
+    dagger = _dagger_curves(root)
+    if dagger:
+        doc.heading("DAgger: the driving section, round by round")
+        doc.figure(
+            plots.dagger_curves(figures / "dagger.png", dagger),
+            "Each DAgger round's driver alone on the validation tracks (not the held-out "
+            "ones): mean reward and laps finished vs round; round 0 is plain cloning given "
+            "the speed. Lines are training seeds.",
         )
 
     curves = _curves(root)

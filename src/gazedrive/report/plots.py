@@ -11,12 +11,16 @@ matplotlib.use("Agg")  # headless: figures go to files only
 import matplotlib.pyplot as plt
 import numpy as np
 
+from gazedrive import machine
 from gazedrive.io import atomic_path
 
 COLOURS = {"Model1": "#4C72B0", "Model2": "#DD8452", "Model3": "#55A868", "Oracle": "#8C8C8C"}
 
 
 def _save(fig: plt.Figure, path: Path) -> Path:
+    # Every figure names the CPU it was made on: numbers and timings differ between CPUs.
+    fig.text(0.995, 0.005, f"CPU: {machine.describe()}", ha="right", va="bottom", fontsize=6,
+             color="#777777")  # fmt: skip
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight")
     plt.close(fig)
@@ -103,4 +107,25 @@ def attention_grid(path: Path, columns: Mapping[str, Sequence[np.ndarray]], titl
             if i == 0:
                 ax.set_title(name, fontsize=8)
     fig.suptitle(title, fontsize=10)
+    return _save(fig, path)
+
+
+def dagger_curves(path: Path, curves: Mapping[str, Sequence[Mapping]]) -> Path:
+    """Validation reward and laps finished per DAgger round, one line per run."""
+    fig, (left, right) = plt.subplots(1, 2, figsize=(9, 3.2))
+    for name, rounds in curves.items():
+        done = [r for r in rounds if r.get("curve")]
+        x = [r["round"] for r in done]
+        left.plot(x, [r["curve"]["reward"] for r in done], marker="o", label=name)
+        right.plot(
+            x,
+            [r["curve"]["laps_finished"] / max(r["curve"]["tracks"], 1) for r in done],
+            marker="o",
+        )
+    left.set(xlabel="DAgger round", ylabel="mean reward", title="reward (validation tracks)")
+    right.set(xlabel="DAgger round", ylabel="share of laps finished", title="laps finished")
+    right.set_ylim(-0.05, 1.05)
+    left.legend(fontsize=7)
+    for ax in (left, right):
+        ax.grid(alpha=0.3)
     return _save(fig, path)

@@ -3,7 +3,9 @@
 Layout of a reproduction folder::
 
     OUT/data/                 the dataset (episodes, gaze, sync, salmaps)
-    OUT/runs/seed_<s>/        roadsal, model1 (= Net2), net1, model2, model3
+    OUT/runs/seed_<s>/        roadsal, model1 (= Net2), net1, model2, model3; and for the
+                              driving section modelN_speed (given the speed, round 0) and
+                              modelN_dagger (its DAgger folder, a driver run)
     OUT/eval/                 results.json, samples.npz
     OUT/report/               report.md, report.html, figures/
     OUT/stages/               one marker per finished stage (what makes reruns resume)
@@ -81,6 +83,48 @@ def _train(
     fit(config, run, resume=resume, overwrite=run.exists() and not resume)
 
 
+# The driving section: (speed run, DAgger run, input, attention links) per Table 1 driver.
+DRIVING = {
+    "model1": ("model1_speed", "model1_dagger", {"input": "raw"}, {}),
+    "model2": ("model2_speed", "model2_dagger", {"input": "roadsal"}, {"roadsal": "roadsal"}),
+    "model3": ("model3_speed", "model3_dagger", {"input": "autotasksal"}, {"net1": "net1"}),
+}
+
+
+def _dagger(scale: Scale, seed_dir: Path, base: str, folder: str) -> None:
+    from gazedrive.train.dagger import DaggerConfig, dagger
+
+    config = DaggerConfig(
+        rounds=scale.dagger_rounds,
+        drives_per_round=scale.dagger_drives,
+        max_steps=scale.dagger_steps,
+        epochs_per_round=scale.dagger_epochs,
+        workers=scale.workers,
+        seed=int(seed_dir.name.split("_")[1]),
+    )
+    dagger(seed_dir / base, seed_dir / folder, config)
+
+
+def _driving_stages(scale: Scale, data: Path, out: Path, base: dict) -> list[Stage]:
+    stages = []
+    for seed in range(scale.driving_seeds):
+        seed_dir = out / "runs" / f"seed_{seed}"
+        for model in scale.driving_models:
+            speed_run, dagger_run, options, upstream = DRIVING[model]
+            options = {**options, "speed_input": True}
+
+            def train(seed_dir=seed_dir, run=speed_run, options=options, upstream=upstream):
+                _train(scale, data, seed_dir, run, "driver", options, upstream)
+
+            def improve(seed_dir=seed_dir, run=speed_run, folder=dagger_run):
+                _dagger(scale, seed_dir, run, folder)
+
+            settings = {**base, "seed": seed}
+            stages.append(Stage(f"train {speed_run} seed {seed}", train, settings))
+            stages.append(Stage(f"dagger {dagger_run} seed {seed}", improve, settings))
+    return stages
+
+
 def _evaluate(scale: Scale, out: Path) -> None:
     from gazedrive.eval.evaluate import EvaluateConfig, evaluate_all
 
@@ -119,6 +163,7 @@ def build_stages(scale: Scale, out: Path) -> list[Stage]:
                 _train(scale, data, seed_dir, folder, task, options, upstream)
 
             stages.append(Stage(f"train {folder} seed {seed}", run, {**base, "seed": seed}))
+    stages += _driving_stages(scale, data, out, base)
     stages.append(Stage("evaluate", lambda: _evaluate(scale, out), base))
     stages.append(Stage("report", lambda: _report(out), base))
     return stages

@@ -33,12 +33,22 @@ class Scale(StageConfig):
     closed_loop_steps: int
     camera: str = "hood"  # the paper's front-facing view; --camera top for CarRacing's own
     workers: int = 2
+    # The driving section (beyond the paper): drivers given the speed, then DAgger rounds.
+    driving_seeds: int = 0  # seeds of it (0: no driving section)
+    driving_models: tuple[str, ...] = ("model1", "model2", "model3")
+    dagger_rounds: int = 3
+    dagger_drives: int = 8  # tracks driven per round
+    dagger_epochs: int = 2  # fine-tuning epochs per round
+    dagger_steps: int = 1000
 
     def __post_init__(self) -> None:
         if self.episodes < 5:
             raise ValueError("a reproduction needs ≥ 5 episodes (one is the test track)")
         if self.seeds < 1:
             raise ValueError("seeds must be ≥ 1")
+        object.__setattr__(self, "driving_models", tuple(self.driving_models))
+        if not 0 <= self.driving_seeds <= self.seeds:
+            raise ValueError("driving_seeds must be between 0 and seeds")
 
 
 SCALES = {
@@ -55,6 +65,12 @@ SCALES = {
         net1_epochs=1,
         closed_loop_tracks=1,
         closed_loop_steps=40,
+        driving_seeds=1,
+        driving_models=("model1",),
+        dagger_rounds=1,
+        dagger_drives=1,
+        dagger_epochs=1,
+        dagger_steps=40,
     ),
     "quick": Scale(
         "quick",

@@ -16,12 +16,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gazedrive.data.frames import HUD_FRACTION
+
 SURFACE_W = 1000.0  # CarRacing WINDOW_W
 SURFACE_H = 800.0  # CarRacing WINDOW_H
 CAR_SURFACE_X = SURFACE_W / 2  # the car's place on the surface before the flip
 CAR_SURFACE_Y = SURFACE_H / 4
 FULL_ZOOM = 2.7 * 6.0  # ZOOM * SCALE once the opening zoom animation is over
-HUD_FRACTION = 12 / 96  # bottom rows carry speed / steering indicators
 
 
 def zoom_at(sim_time: float) -> float:

@@ -11,8 +11,9 @@ os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 import gymnasium as gym
 import numpy as np
 
+from gazedrive.data.frames import mask_hud
 from gazedrive.sim.base import CarState, StepResult
-from gazedrive.sim.camera import HUD_FRACTION, TopDownCamera, zoom_at
+from gazedrive.sim.camera import TopDownCamera, zoom_at
 
 ENV_ID = "CarRacing-v3"
 FPS = 50.0
@@ -25,25 +26,6 @@ def make_env(max_steps: int = DEFAULT_MAX_STEPS, render_mode: str | None = None)
     if max_steps <= 0:
         raise ValueError(f"max_steps must be a positive number of steps, got {max_steps}")
     return gym.make(ENV_ID, max_episode_steps=max_steps, render_mode=render_mode)
-
-
-def hud_rows(height: int) -> int:
-    return round(height * HUD_FRACTION)
-
-
-def mask_hud(frames: np.ndarray, rows: int | None = None) -> np.ndarray:
-    """Zero the HUD rows (speed, steering and wheel indicators show the action itself).
-
-    Works on one frame (H, W, C) or a batch (..., H, W, C); returns a copy. ``rows`` is the
-    dataset's ``hud_rows`` (0 for hood frames, which have no HUD); by default CarRacing's.
-    """
-    if frames.ndim < 3:
-        raise ValueError(f"expected frames shaped (..., H, W, C), got {frames.shape}")
-    out = np.array(frames, copy=True)
-    rows = hud_rows(frames.shape[-3]) if rows is None else rows
-    if rows:
-        out[..., -rows:, :, :] = 0
-    return out
 
 
 class HudMask(gym.ObservationWrapper):

@@ -16,8 +16,9 @@ from typing import Any
 import torch
 
 from gazedrive.config import StageConfig
+from gazedrive.machine import native_bf16
+from gazedrive.models.attention import INPUT_KINDS
 from gazedrive.models.losses import LOSS1_KINDS
-from gazedrive.models.pipeline import INPUT_KINDS
 from gazedrive.train.schedules import OPTIMIZERS
 
 TASKS = ("roadsal", "driver", "autotasksal")
@@ -97,6 +98,10 @@ class TrainConfig(StageConfig):
     roadsal_floor: float = DEFAULT_ROADSAL_FLOOR  # Model2: frame × (floor + (1 − floor)·map)
     eval_batch_size: int = 500
     world_size: int = 1
+    speed_input: bool = False  # driver: feed the car's measured speed to the FC part
+    speed_head: bool = False  # driver: auxiliary speed-prediction head (Codevilla et al. 2019)
+    speed_loss_weight: float = 0.1  # weight of the speed head's loss beside the action MSE
+    init: str | None = None  # driver: start from this run's weights (DAgger rounds fine-tune)
 
     def __post_init__(self) -> None:
         checks = [
@@ -119,6 +124,10 @@ class TrainConfig(StageConfig):
             (
                 0 <= self.roadsal_floor < 1,
                 f"roadsal_floor must be in [0, 1), got {self.roadsal_floor}",
+            ),
+            (
+                math.isfinite(self.speed_loss_weight) and self.speed_loss_weight >= 0,
+                "speed_loss_weight must be a finite number ≥ 0",
             ),
             (
                 self.optimizer == "keras_sgd" or self.decay == 0,
@@ -159,10 +168,15 @@ def resolve_config(task: str, data: str, **options: Any) -> TrainConfig:
 
 
 def bf16_supported(device: str = "cpu") -> bool:
+    """bf16 that is computed, not emulated: oneDNN reports bf16 support on any AVX-512 CPU
+    (it emulates it there, and RoadSal then trained no faster than fp32), so on the CPU it
+    also takes AVX512-BF16 or AMX in the CPU flags."""
     if device == "cuda":
         return torch.cuda.is_available() and torch.cuda.is_bf16_supported()
     return bool(
-        torch.backends.mkldnn.is_available() and torch.ops.mkldnn._is_mkldnn_bf16_supported()
+        torch.backends.mkldnn.is_available()
+        and torch.ops.mkldnn._is_mkldnn_bf16_supported()
+        and native_bf16()
     )
 
 

@@ -28,6 +28,7 @@ from typing import Any
 import torch
 from tqdm import tqdm
 
+from gazedrive import machine
 from gazedrive.data import datasets as D
 from gazedrive.errors import GazedriveError
 from gazedrive.io import atomic_write, write_json
@@ -265,6 +266,8 @@ def run_description(config: TrainConfig, task: Task) -> dict[str, Any]:
         "fit_samples": D.data_size(task.fit_data),
         "val_samples": D.data_size(task.val_data),
         "versions": {"gazedrive": __version__, "torch": torch.__version__},
+        # What decided --precision auto (bf16 only with native bf16), and where it ran.
+        "cpu": {"name": machine.cpu_name(), **machine.cpu_features()},
     }
 
 

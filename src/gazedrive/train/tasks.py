@@ -15,12 +15,15 @@ import torch
 from torch import nn
 
 from gazedrive.data import datasets as D
+from gazedrive.data.frames import frames_to_input
 from gazedrive.data.store import DatasetReader
 from gazedrive.errors import GazedriveError
-from gazedrive.models.autotasksal import AutoTaskSal, Net1, attention_from_logits
-from gazedrive.models.driver import Driver
+from gazedrive.models import losses as L
+from gazedrive.models.attention import driver_input as attention_driver_input
+from gazedrive.models.attention import low_res_attention
+from gazedrive.models.autotasksal import AutoTaskSal, Net1
+from gazedrive.models.driver import Driver, DriverConfig, normalise_speed
 from gazedrive.models.io import ATTENTION_FILE, WEIGHTS_FILE, load_model, save_model
-from gazedrive.models.pipeline import attention_input, frames_to_input, roadsal_attention
 from gazedrive.models.roadsal import RoadSal, RoadSalConfig
 from gazedrive.train.config import TrainConfig
 
@@ -82,12 +85,8 @@ class RoadSalTask(Task):
         self.resolved = {"salmaps": salmaps.hash}
 
     def per_sample(self, model, batch, dtype):
-        predicted = model(model_input(batch["frames"], dtype)).float().flatten(1)
-        target = batch["targets"].flatten(1)
-        cosine = (predicted * target).sum(1) / (
-            predicted.norm(dim=1) * target.norm(dim=1)
-        ).clamp_min(1e-8)
-        return {"loss": -cosine}  # eq. 2 per map
+        predicted = model(model_input(batch["frames"], dtype))
+        return {"loss": L.cosine_loss(predicted, batch["targets"], reduction="none")}  # eq. 2
 
 
 class DriverTask(Task):
@@ -111,19 +110,40 @@ class DriverTask(Task):
                     self.attention, data["frames"], config.eval_batch_size
                 )
         torch.manual_seed(config.seed)
-        self.module = self.saved = Driver()
+        self.module = self.saved = Driver(
+            DriverConfig(speed_input=config.speed_input, speed_head=config.speed_head)
+        )
+        if config.init:  # DAgger rounds fine-tune the previous round's driver
+            start = load_model(Path(config.init) / WEIGHTS_FILE)
+            if not isinstance(start, Driver) or start.config != self.module.config:
+                raise GazedriveError(
+                    f"{Path(config.init) / WEIGHTS_FILE}: --init needs a driver of the same "
+                    f"architecture ({self.module.config}), got {getattr(start, 'config', start)}"
+                )
+            self.module.load_state_dict(start.state_dict())
+        self.speed_weight = config.speed_loss_weight
+        if config.speed_head:
+            self.metric_keys = (*self.metric_keys, "speed_loss")
 
     metric_keys = ("loss", "mse_steer", "mse_gas", "mse_brake")
 
     def per_sample(self, model, batch, dtype):
-        predicted = model(driver_input(batch, self.kind, self.floor).to(dtype)).float()
-        sq = (predicted - batch["actions"]).pow(2)
-        return {
-            "loss": sq.mean(1),
+        x = driver_input(batch, self.kind, self.floor).to(dtype)
+        predicted, speed = model.predict(x, batch["speed"])
+        sq = L.per_action_mse(predicted, batch["actions"], reduction="none")
+        out = {
+            "loss": L.action_mse(predicted, batch["actions"], reduction="none"),  # eq. 4
             "mse_steer": sq[:, 0],
             "mse_gas": sq[:, 1],
             "mse_brake": sq[:, 2],
         }
+        if speed is not None:
+            out["speed_loss"] = L.speed_loss(
+                speed, normalise_speed(batch["speed"]), reduction="none"
+            )
+            # The action MSE stays the reported "loss" of Table 1 only without a speed head.
+            out["loss"] = out["loss"] + self.speed_weight * out["speed_loss"]
+        return out
 
     def write_extra_files(self, run: Path) -> None:
         if self.attention is not None:
@@ -131,14 +151,9 @@ class DriverTask(Task):
 
 
 def driver_input(batch: dict[str, torch.Tensor], kind: str, floor: float = 0.0) -> torch.Tensor:
-    """The driver's fp32 input for a batch (uint8 ``frames``, HUD zeroed, and for Model2/3
-    the precomputed low-resolution ``attn``): the same transforms as the Pipeline."""
-    x = frames_to_input(batch["frames"])
-    if kind == "roadsal":
-        x = attention_input(x, roadsal_attention(batch["attn"], x.shape[-2:], floor))
-    elif kind == "autotasksal":
-        x = attention_input(x, attention_from_logits(batch["attn"], x.shape[-2:]))
-    return x
+    """The driver's fp32 image input for a batch (uint8 ``frames``, HUD zeroed, and for
+    Model2/3 the precomputed low-resolution ``attn``): the Pipeline's own transforms."""
+    return attention_driver_input(kind, frames_to_input(batch["frames"]), batch.get("attn"), floor)
 
 
 @torch.inference_mode()
@@ -146,10 +161,11 @@ def precompute_attention(model: nn.Module, frames: torch.Tensor, batch_size: int
     """Low-resolution attention for every frame, once: RoadSal's raw 48×48 output or Net1's
     logits; :func:`driver_input` finishes them per batch exactly as the Pipeline does."""
     model = model.eval()
+    kind = "autotasksal" if isinstance(model, Net1) else "roadsal"
     outputs = []
     for start in range(0, len(frames), batch_size):
         x = frames_to_input(frames[start : start + batch_size])
-        outputs.append(model.logits(x) if isinstance(model, Net1) else model(x))
+        outputs.append(low_res_attention(kind, model, x))
     return torch.cat(outputs) if outputs else torch.zeros(0)
 
 
@@ -172,18 +188,16 @@ class AutoTaskSalTask(Task):
         self._net2_raw_mse = raw_mse(net2, self.val_data, config.eval_batch_size)
 
     def per_sample(self, model, batch, dtype):
-        x = model_input(batch["frames"], dtype)
-        attention, predicted = model(x)
-        attention = attention.float()
-        loss1 = (attention if self.loss1 == "mean" else attention.pow(2)).mean((1, 2, 3))
-        loss2 = (predicted.float() - batch["actions"]).pow(2).mean(1)
-        kept = (attention[:, :, : self.visible_rows] > 0.5).float().mean((1, 2, 3))
-        return {
-            "loss": self.lambda1 * loss1 + self.lambda2 * loss2,
-            "loss1": loss1,
-            "loss2": loss2,
-            "kept": kept,
-        }
+        return model.losses(  # eqs. 3–5, per sample
+            model_input(batch["frames"], dtype),
+            batch["actions"],
+            self.lambda1,
+            self.lambda2,
+            self.loss1,
+            speed=batch["speed"],
+            visible_rows=self.visible_rows,
+            reduction="none",
+        )
 
     metric_keys = ("loss", "loss1", "loss2", "kept")
 
@@ -200,16 +214,18 @@ def raw_mse(driver: nn.Module, data: dict[str, torch.Tensor], batch_size: int) -
     total, n = 0.0, 0
     for start in range(0, D.data_size(data), batch_size):
         x = frames_to_input(data["frames"][start : start + batch_size])
-        sq = (driver(x) - data["actions"][start : start + batch_size]).pow(2).mean(1)
+        predicted = driver(x, data["speed"][start : start + batch_size])
+        sq = L.action_mse(predicted, data["actions"][start : start + batch_size], "none")
         total, n = total + float(sq.sum()), n + len(sq)
     return total / max(n, 1)
 
 
 def raw_frame_shape(reader: DatasetReader) -> list[int]:
     shape = reader.info.get("frame_shape")
-    if shape is None:  # older datasets: read it off the first episode
-        first = reader.episode_indices()[0]
-        shape = list(reader.load_frames(first).shape[1:])
+    if not isinstance(shape, list) or len(shape) != 3:
+        raise GazedriveError(
+            f"{reader.root}/meta/info.json: field 'frame_shape' should be [H, W, 3], got {shape!r}"
+        )
     return [int(v) for v in shape]
 
 

@@ -1,0 +1,46 @@
+"""``gazedrive view DATASET``: one episode as a self-contained HTML page."""
+
+from __future__ import annotations
+
+import argparse
+
+from gazedrive.cli.common import positive_int
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "view",
+        help="write an HTML page that plays one episode with its gaze, saliency and actions",
+        description="Write one self-contained HTML page (no network needed) for an episode: "
+        "a frame scrubber and play button, the synced gaze point and the saliency map over "
+        "the frames (each with a toggle), steering/throttle/brake and speed traces with a "
+        "cursor, and the episode's metadata.",
+    )
+    p.add_argument("dataset", help="folder written by `gazedrive collect`")
+    p.add_argument("--episode", type=int, help="episode index (default: the first)")
+    p.add_argument("--out", help="page to write (default: DATASET/view/ep_NNNNNN.html)")
+    p.add_argument(
+        "--max-frames",
+        type=positive_int,
+        default=1000,
+        help="show at most this many frames, every k-th of a longer episode (default 1000)",
+    )
+    p.add_argument("--sync", metavar="HASH", help="sync folder for the gaze (default: automatic)")
+    p.add_argument("--salmaps", metavar="HASH", help="salmaps folder (default: the newest)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from gazedrive.report.viewer import build_viewer
+
+    path = build_viewer(
+        args.dataset,
+        episode=args.episode,
+        out=args.out,
+        max_frames=args.max_frames,
+        sync_hash=args.sync,
+        salmaps_hash=args.salmaps,
+    )
+    size = path.stat().st_size / 1e6
+    print(f"wrote {path} ({size:.1f} MB); open it in a browser")
+    return 0

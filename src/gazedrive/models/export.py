@@ -1,0 +1,61 @@
+"""ONNX export of a Pipeline and its check against PyTorch."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from gazedrive.errors import GazedriveError
+from gazedrive.io import atomic_path
+from gazedrive.models.pipeline import Pipeline
+
+
+def export_onnx(pipeline: Pipeline, path: Path, opset: int = 17) -> None:
+    """Write the pipeline as an ONNX graph: uint8 ``frames`` (N, H, W, 3) (and, for drivers
+    given the speed, float32 ``speed`` (N,) in world units/s) → ``actions`` (N, 3)."""
+    height, width = pipeline.frame_shape
+    example: tuple[torch.Tensor, ...] = (torch.zeros(1, height, width, 3, dtype=torch.uint8),)
+    names, axes = ["frames"], {"frames": {0: "batch"}, "actions": {0: "batch"}}
+    if pipeline.takes_speed:
+        example += (torch.zeros(1, dtype=torch.float32),)
+        names.append("speed")
+        axes["speed"] = {0: "batch"}
+    with atomic_path(path) as tmp, warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation notice
+        torch.onnx.export(
+            pipeline.eval(),
+            example,
+            str(tmp),
+            input_names=names,
+            output_names=["actions"],
+            dynamic_axes=axes,
+            opset_version=opset,
+            dynamo=False,  # the dynamo exporter needs onnxscript, which we do not depend on
+        )
+
+
+def check_onnx(
+    pipeline: Pipeline,
+    path: Path,
+    frames: np.ndarray | None = None,
+    speed: np.ndarray | None = None,
+) -> float:
+    """Max |ONNX Runtime − PyTorch| over the actions of ``frames`` (default: 8 random frames)."""
+    try:
+        import onnxruntime as ort
+    except ImportError as exc:
+        raise GazedriveError("onnxruntime is not installed: pip install 'gazedrive[onnx]'") from exc
+    rng = np.random.default_rng(0)
+    if frames is None:
+        height, width = pipeline.frame_shape
+        frames = rng.integers(0, 256, (8, height, width, 3), dtype=np.uint8)
+    feeds: dict[str, np.ndarray] = {"frames": frames}
+    if pipeline.takes_speed:
+        speed = rng.uniform(0, 100, len(frames)).astype(np.float32) if speed is None else speed
+        feeds["speed"] = np.asarray(speed, np.float32)
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    got = session.run(None, feeds)[0]
+    return float(np.abs(got - pipeline.act(frames, speed)).max())

@@ -1,0 +1,196 @@
+"""``gazedrive view``: one episode of a dataset as a single self-contained HTML page.
+
+The page plays the frames (scrubber, play/pause, keyboard), draws the synced gaze point and
+the saliency map over them (each with a toggle), the steering / throttle / brake and speed
+traces with a cursor at the current frame, and the episode's metadata. Everything is inline
+(frames as PNG data URIs, data as JSON, the script and style in the page), so it opens from
+disk, offline, and can be mailed. Frames are PNG, not JPEG: CarRacing's flat colours compress
+better losslessly (about 1 kB per 96×96 frame) and the viewer shows exactly the recorded
+pixels. Long episodes are subsampled to at most ``max_frames`` frames (every k-th); the
+traces always keep every frame.
+
+Gaze comes from ``sync/<hash>/`` (the folder the chosen saliency maps were made from when
+there are maps, else the newest), falling back to the maps' own gaze point; maps from
+``salmaps/<hash>/`` (:class:`gazedrive.data.datasets.SalmapsReader`, the newest by default).
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from PIL import Image
+
+from gazedrive import constants as K
+from gazedrive.data.store import DatasetReader, episode_name
+from gazedrive.errors import GazedriveError
+from gazedrive.io import atomic_write
+from gazedrive.report.viewer_page import render_page
+
+DISPLAY_PX = 480  # the frame is shown about this wide, in whole-pixel zoom steps
+TRACE_COLUMNS = ("steer", "gas", "brake", "exec_steer", "speed")
+INFO_KEYS = ("env_id", "fps", "camera", "frame_shape", "hud_rows")
+COLLECT_KEYS = ("seed", "noise", "max_steps", "frame_size")
+
+
+def png_data_uri(image: np.ndarray) -> str:
+    buffer = io.BytesIO()
+    Image.fromarray(image).save(buffer, "PNG")  # zlib 6: optimize=True is 6× slower for 8 % less
+    return "data:image/png;base64," + base64.b64encode(buffer.getvalue()).decode()
+
+
+def _rounded(values: np.ndarray, digits: int = 4) -> list[float | None]:
+    # JSON has no NaN; null marks a missing value, which the page's drawing skips.
+    return [None if not math.isfinite(v) else round(float(v), digits) for v in values]
+
+
+def _choose_episode(reader: DatasetReader, episode: int | None) -> int:
+    indices = reader.episode_indices()
+    if not indices:
+        raise GazedriveError(f"{reader.root}: the dataset has no episodes; run gazedrive collect")
+    if episode is None:
+        return indices[0]
+    if episode not in indices:
+        shown = ", ".join(map(str, indices[:20])) + (" ..." if len(indices) > 20 else "")
+        raise GazedriveError(f"{reader.root}: no episode {episode}; it has episodes {shown}")
+    return episode
+
+
+def _salmaps(reader: DatasetReader, episode: int, hash_: str | None, shape, length):
+    """(SalmapsReader, SalmapEpisode) or (None, None) when there are no maps to show."""
+    # Imported here: the datasets module brings torch, which only the maps need.
+    from gazedrive.data.datasets import SalmapsReader
+
+    if not hash_ and not (reader.root / K.SALMAPS_DIR).is_dir():
+        return None, None
+    salmaps = SalmapsReader(reader.root, hash_ or None)
+    if episode not in salmaps.episode_indices():
+        if hash_:
+            raise GazedriveError(f"{salmaps.folder}: no saliency maps for episode {episode}")
+        return None, None
+    return salmaps, salmaps.load(episode, frame_shape=shape, length=length)
+
+
+def _sync_gaze(root: Path, episode: int, hash_: str | None, length: int, required: bool):
+    """(x, y, hash) of the synced gaze per frame, or None when this episode has none (an
+    error instead when the user named the sync folder)."""
+    from gazedrive.gaze.sync import latest_sync, load_sync
+
+    if not hash_:
+        if not (root / K.SYNC_DIR).is_dir():
+            return None
+        hash_ = latest_sync(root)
+    path = root / K.SYNC_DIR / hash_ / f"{episode_name(episode)}.parquet"
+    if not path.is_file() and not required:
+        return None
+    table = load_sync(root, hash_, episode)
+    x = np.full(length, np.nan)
+    y = np.full(length, np.nan)
+    idx = table[K.FRAME_INDEX].to_numpy(int)
+    ok = table["valid"].to_numpy(bool) & (idx >= 0) & (idx < length)
+    x[idx[ok]], y[idx[ok]] = table["x"].to_numpy(float)[ok], table["y"].to_numpy(float)[ok]
+    return x, y, hash_
+
+
+def _metadata(reader: DatasetReader, episode: int, meta: dict, extra: dict) -> list[tuple]:
+    rows: dict[str, Any] = {"dataset": str(reader.root), "episode": episode}
+    eps = reader.episodes
+    row = eps[eps[K.EPISODE_INDEX] == episode]
+    if len(row):
+        rows.update(row.iloc[0].to_dict())
+    rows.update({k: v for k, v in meta.items() if not isinstance(v, (dict, list))})
+    rows.update({k: reader.info[k] for k in INFO_KEYS if k in reader.info})
+    collect = reader.info.get("collect") or {}
+    rows.update({f"collect.{k}": collect[k] for k in COLLECT_KEYS if k in collect})
+    rows.update(extra)
+    return [(k, _fmt(v)) for k, v in rows.items() if k != K.EPISODE_INDEX]
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, (float, np.floating)):
+        return f"{float(value):.4g}"
+    if isinstance(value, np.generic):
+        value = value.item()
+    return str(value)
+
+
+def build_viewer(
+    dataset: str | Path,
+    episode: int | None = None,
+    out: str | Path | None = None,
+    max_frames: int = 1000,
+    sync_hash: str | None = None,
+    salmaps_hash: str | None = None,
+) -> Path:
+    """Write the viewer page of one episode (the first by default) and return its path."""
+    if max_frames < 1:
+        raise GazedriveError(f"--max-frames must be at least 1, got {max_frames}")
+    reader = DatasetReader(dataset)
+    episode = _choose_episode(reader, episode)
+    ep = reader.load_episode(episode)
+    length, (height, width) = len(ep.frames), ep.frames.shape[1:3]
+    stride = math.ceil(length / max_frames)
+    shown = np.arange(0, length, stride)
+
+    salmaps, maps = _salmaps(reader, episode, salmaps_hash, (height, width), length)
+    named = bool(sync_hash)
+    if not named and salmaps is not None:
+        sync_hash = salmaps.config.get("sync_hash")  # the gaze the maps were made from
+    synced = _sync_gaze(reader.root, episode, sync_hash, length, required=named)
+    extra: dict[str, Any] = {}
+    gx = gy = None
+    if synced is not None:
+        gx, gy, used = synced
+        extra["gaze"] = f"sync/{used}"
+    elif maps is not None:
+        gx, gy = (np.where(maps.valid, maps.gaze[:, k], np.nan) for k in (0, 1))
+        extra["gaze"] = f"salmaps/{salmaps.hash} (gaze points)"
+    if gx is not None:
+        extra["frames with gaze"] = f"{int(np.isfinite(gx).sum())} of {length}"
+    sigma_frac = 20 / 227  # the paper's σ, used for the gaze ring when there are no maps
+    if salmaps is not None:
+        extra["saliency maps"] = f"salmaps/{salmaps.hash}"
+        sigma_frac = float(salmaps.config.get("sigma_frac", sigma_frac))
+    if stride > 1:
+        extra["frames shown"] = f"every {stride}th: {len(shown)} of {length}"
+
+    table = ep.table
+    payload = {
+        "episode": episode,
+        "fps": float(ep.meta.get("fps") or reader.info.get("fps") or 50.0),
+        "width": int(width),
+        "height": int(height),
+        "scale": max(1, DISPLAY_PX // int(width)),
+        "stride": int(stride),
+        "length": int(length),
+        "shown": shown.tolist(),
+        "sigma_px": sigma_frac * int(width),
+        "frames": [png_data_uri(ep.frames[i]) for i in shown],
+        "maps": None if maps is None else [png_data_uri(_map_u8(maps.maps[i])) for i in shown],
+        "gaze": None if gx is None else {"x": _rounded(gx, 2), "y": _rounded(gy, 2)},
+        "t": _rounded(table[K.TIMESTAMP].to_numpy(float)),
+        "traces": {c: _rounded(table[c].to_numpy(float)) for c in TRACE_COLUMNS if c in table},
+    }
+    title = f"episode {episode} · {reader.root.name}"
+    subtitle = (
+        f"{reader.info.get('camera', 'top')} camera, {width}×{height}, "
+        f"{length} frames at {payload['fps']:g} fps ({length / payload['fps']:.1f} s)"
+    )
+    rows = _metadata(reader, episode, ep.meta, extra)
+    meta_html = "".join(
+        f"<tr><th>{html.escape(k)}</th><td>{html.escape(v)}</td></tr>" for k, v in rows
+    )
+    page = render_page(title, subtitle, meta_html, payload)
+    target = Path(out) if out else reader.root / "view" / f"{episode_name(episode)}.html"
+    atomic_write(target, lambda p: p.write_text(page, encoding="utf-8"))
+    return target
+
+
+def _map_u8(saliency: np.ndarray) -> np.ndarray:
+    # Maps are stored with peak 1 (zeros without gaze); 8 bits are plenty to see them.
+    return np.clip(np.asarray(saliency, np.float32) * 255.0 + 0.5, 0, 255).astype(np.uint8)

@@ -1,0 +1,336 @@
+"""Many drives at once, in lockstep: the simulators step in worker processes and the policy
+runs once per step on the whole batch of frames, in the calling process.
+
+Closed-loop evaluation and DAgger rollouts both need "drive these tracks with this policy".
+One track at a time runs a batch-1 network 1000 times per track and leaves the simulator
+waiting on it; here every worker holds several simulators, all of them step, then the
+policy sees one (N, H, W, 3) batch of frames and the car's speeds and answers N actions.
+
+Each drive also carries the oracle of :mod:`gazedrive.sim.oracle`: it gives the label of
+every visited state (DAgger's expert), and with probability ``beta`` per step its action is
+the one executed instead of the policy's (DAgger's mixture policy; ``beta=1`` is the oracle
+driving alone, the reference row). A drive records its episode (the same columns as
+``collect``) when ``record_to`` is set, written by the worker when the drive ends.
+
+The results of a drive depend only on the actions the policy returns for that drive's
+frames, never on the other drives, the number of workers or the batch composition (for a
+network policy, a batch changes its float results only in the last bits).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from gazedrive.data.store import write_episode
+from gazedrive.sim.env import FPS, ROAD_HALF_WIDTH, CarRacingSimulator
+from gazedrive.sim.oracle import OracleParams, PurePursuitOracle
+from gazedrive.sim.recorder import EpisodeRecorder
+from gazedrive.sim.view import CameraView, make_camera
+
+# (frames (N, H, W, 3) uint8, speeds (N,) float32 world units/s) → actions (N, 3)
+BatchPolicy = Callable[[np.ndarray, np.ndarray], np.ndarray]
+ACTION_LOW = np.array([-1.0, 0.0, 0.0], np.float32)
+ACTION_HIGH = np.array([1.0, 1.0, 1.0], np.float32)
+
+
+@dataclass(frozen=True)
+class DriveSpec:
+    seed: int  # the track
+    max_steps: int = 1000
+    beta: float = 0.0  # per-step probability that the oracle's action is executed
+    mix_seed: int = 0  # seeds the per-step oracle/policy coin flips
+    stop_off_road: float | None = None  # end the drive once this far (units) off the centre line
+    record_to: str | None = None  # dataset root to write the drive into as an episode
+    episode_index: int = -1
+    meta: dict[str, Any] = field(default_factory=dict)  # extra episode metadata
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.beta <= 1.0:
+            raise ValueError(f"beta must be in [0, 1], got {self.beta}")
+        if self.max_steps <= 0:
+            raise ValueError(f"max_steps must be positive, got {self.max_steps}")
+        if self.record_to is not None and self.episode_index < 0:
+            raise ValueError("a recorded drive needs its episode_index")
+
+
+@dataclass(frozen=True)
+class DriveResult:
+    seed: int
+    reward: float
+    lap_fraction: float
+    off_road_fraction: float
+    lap_finished: bool
+    steps: int
+    oracle_steps: int = 0  # steps whose executed action was the oracle's
+
+
+def distance_to_centre_line(point: np.ndarray, track_xy: np.ndarray) -> float:
+    """Shortest distance from a point to the closed polyline of the centre line."""
+    a = track_xy
+    b = np.roll(track_xy, -1, axis=0)
+    ab = b - a
+    t = np.clip(np.einsum("ij,ij->i", point - a, ab) / np.einsum("ij,ij->i", ab, ab), 0, 1)
+    closest = a + t[:, None] * ab
+    return float(np.min(np.linalg.norm(closest - point, axis=1)))
+
+
+class Drive:
+    """One simulator driving one track: observation, step, bookkeeping, recording."""
+
+    def __init__(self, spec: DriveSpec, camera: str, frame_size: int, oracle: dict) -> None:
+        self.spec, self.camera, self.frame_size = spec, camera, frame_size
+        self.sim = CarRacingSimulator(max_steps=spec.max_steps)
+        self.view = CameraView(camera, frame_size)
+        self.frame = self.view.frame(self.sim, self.sim.reset(spec.seed))
+        self.track = self.sim.track()
+        self.track_xy = self.track[:, 2:4]
+        self.oracle = PurePursuitOracle(self.track, OracleParams(**oracle))
+        self.rng = np.random.default_rng([spec.mix_seed, spec.seed, 2])
+        self.recorder = EpisodeRecorder() if spec.record_to else None
+        self.total = 0.0
+        self.steps = self.off = self.oracle_steps = 0
+        self.lap = self.done = False
+
+    @property
+    def speed(self) -> float:
+        return self.sim.car_state().speed
+
+    def step(self, action: np.ndarray | None) -> None:
+        """Execute the policy's ``action`` (or, with probability beta, the oracle's)."""
+        car = self.sim.car_state()
+        decision = self.oracle.act(car)
+        use_oracle = action is None or (self.spec.beta > 0 and self.rng.random() < self.spec.beta)
+        chosen = decision.action if use_oracle else np.asarray(action, np.float32)
+        executed = np.clip(chosen, ACTION_LOW, ACTION_HIGH).astype(np.float32)
+        self.oracle_steps += int(use_oracle)
+        if self.recorder is not None:
+            # The label is the oracle's clean action for this true state (DAgger's expert).
+            self.recorder.record(
+                self.frame,
+                self.sim.sim_time,
+                decision.action,
+                executed,
+                car,
+                decision.target,
+                self.sim.zoom,
+            )
+        result = self.sim.step(executed)
+        if self.recorder is not None:
+            self.recorder.reward(result.reward)
+        self.frame = self.view.frame(self.sim, result.frame)
+        self.total += result.reward
+        self.steps += 1
+        distance = distance_to_centre_line(self.sim.car_state().position, self.track_xy)
+        self.off += distance > ROAD_HALF_WIDTH
+        lost = self.spec.stop_off_road is not None and distance > self.spec.stop_off_road
+        if result.terminated or result.truncated or lost:
+            self.lap, self.done = result.lap_finished, True
+
+    def finish(self) -> dict:
+        """The drive's result; writes its episode first when recording."""
+        tiles = self.sim.tiles_visited()
+        if self.recorder is not None and self.recorder.rows:
+            episode = self.recorder.episode(
+                self.track,
+                self.spec.seed,
+                self.lap,
+                tiles,
+                self.camera,
+                FPS,
+                hud_rows=make_camera(self.camera, self.frame_size).hud_rows,
+                **self.spec.meta,
+            )
+            write_episode(self.spec.record_to, self.spec.episode_index, episode)
+        self.sim.close()
+        return asdict(
+            DriveResult(
+                seed=int(self.spec.seed),
+                reward=float(self.total),
+                lap_fraction=tiles / len(self.track_xy),
+                off_road_fraction=self.off / max(self.steps, 1),
+                lap_finished=bool(self.lap),
+                steps=self.steps,
+                oracle_steps=self.oracle_steps,
+            )
+        )
+
+
+class DriveGroup:
+    """The drives one worker holds. The same object runs in-process (workers=1) or behind a
+    pipe in a worker process, so both paths execute the same code."""
+
+    def __init__(self, specs: list[dict], camera: str, frame_size: int, oracle: dict) -> None:
+        self.drives = [Drive(DriveSpec(**s), camera, frame_size, oracle) for s in specs]
+        self.results: list[dict | None] = [None] * len(self.drives)
+
+    def active(self) -> list[int]:
+        return [i for i, d in enumerate(self.drives) if not d.done]
+
+    def observe(self) -> tuple[list[int], np.ndarray, np.ndarray]:
+        live = self.active()
+        if not live:
+            return live, np.zeros((0, 1, 1, 3), np.uint8), np.zeros(0, np.float32)
+        frames = np.stack([self.drives[i].frame for i in live])
+        speeds = np.array([self.drives[i].speed for i in live], np.float32)
+        return live, frames, speeds
+
+    def step(self, actions: np.ndarray | None) -> tuple[list[int], np.ndarray, np.ndarray]:
+        """Step every live drive (``actions`` in the order :meth:`observe` gave), finish the
+        ones that ended, and return the next observation."""
+        for k, i in enumerate(self.active()):
+            drive = self.drives[i]
+            drive.step(None if actions is None else actions[k])
+            if drive.done:
+                self.results[i] = drive.finish()
+        return self.observe()
+
+    def close(self) -> list[dict | None]:
+        """The results in the order of the specs (None for a drive cut short)."""
+        for i, drive in enumerate(self.drives):  # drives cut short by an interruption
+            if self.results[i] is None:
+                drive.sim.close()
+        return self.results
+
+
+def _serve(conn, specs: list[dict], camera: str, frame_size: int, oracle: dict) -> None:
+    """Worker process: build the group, then answer ('step', actions) / ('close',)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops the workers
+    try:
+        group = DriveGroup(specs, camera, frame_size, oracle)
+        conn.send(("ok", group.observe()))
+        while True:
+            command, payload = conn.recv()
+            if command == "step":
+                conn.send(("ok", group.step(payload)))
+            else:
+                conn.send(("ok", group.close()))
+                return
+    except Exception as exc:  # report to the parent instead of dying silently
+        conn.send(("error", f"{type(exc).__name__}: {exc}"))
+
+
+class _Remote:
+    """The parent's handle on one worker process holding a DriveGroup."""
+
+    def __init__(self, specs: list[dict], camera: str, frame_size: int, oracle: dict) -> None:
+        ctx = mp.get_context("spawn")  # pygame/SDL state must not be forked
+        self.conn, child = ctx.Pipe()
+        self.process = ctx.Process(
+            target=_serve, args=(child, specs, camera, frame_size, oracle), daemon=True
+        )
+        self.process.start()
+        child.close()
+
+    def send(self, command: str, payload: Any = None) -> None:
+        self.conn.send((command, payload))
+
+    def receive(self) -> Any:
+        status, value = self.conn.recv()
+        if status != "ok":
+            raise RuntimeError(f"closed-loop worker failed: {value}")
+        return value
+
+    def stop(self) -> None:
+        self.process.join(timeout=5)
+        if self.process.is_alive():
+            self.process.terminate()
+
+
+class _Local:
+    """The same interface as :class:`_Remote`, in this process."""
+
+    def __init__(self, specs: list[dict], camera: str, frame_size: int, oracle: dict) -> None:
+        self.group = DriveGroup(specs, camera, frame_size, oracle)
+        self.reply: Any = self.group.observe()
+
+    def send(self, command: str, payload: Any = None) -> None:
+        self.reply = self.group.step(payload) if command == "step" else self.group.close()
+
+    def receive(self) -> Any:
+        return self.reply
+
+    def stop(self) -> None:
+        pass
+
+
+def run_drives(
+    specs: Sequence[DriveSpec],
+    policy: BatchPolicy | None,
+    camera: str = "top",
+    frame_size: int = 96,
+    workers: int = 1,
+    oracle: dict | None = None,
+    progress: bool = True,
+    desc: str = "closed loop",
+) -> list[dict]:
+    """Drive every spec in lockstep; returns one result dict per spec, in the specs' order.
+    ``policy=None`` lets the oracle drive (as every spec with ``beta=1`` does anyway)."""
+    if not specs:
+        return []
+    oracle = oracle or asdict(OracleParams())
+    n_groups = max(1, min(int(workers), len(specs)))
+    shares = [list(range(g, len(specs), n_groups)) for g in range(n_groups)]
+    kind = _Local if n_groups == 1 else _Remote
+    groups = [
+        kind([asdict(specs[i]) for i in share], camera, frame_size, oracle) for share in shares
+    ]
+    results: dict[int, dict] = {}
+    longest = max(s.max_steps for s in specs)
+    bar = tqdm(total=len(specs), desc=desc, unit="track", disable=not progress)
+    try:
+        observations = [g.receive() for g in groups]
+        for _ in range(longest + 1):
+            if not any(len(live) for live, _, _ in observations):
+                break
+            actions = _batch_actions(policy, observations)
+            for g, a in zip(groups, actions, strict=True):
+                g.send("step", a)
+            observations = [g.receive() for g in groups]
+            bar.n = len(specs) - sum(len(live) for live, _, _ in observations)
+            bar.refresh()
+        for g in groups:
+            g.send("close")
+        for share, g in zip(shares, groups, strict=True):
+            for i, result in zip(share, g.receive(), strict=True):
+                if result is None:
+                    raise RuntimeError(f"track {specs[i].seed} did not finish")
+                results[i] = result
+    finally:
+        bar.close()
+        for g in groups:
+            g.stop()
+    return [results[i] for i in range(len(specs))]
+
+
+def _batch_actions(policy: BatchPolicy | None, observations: list) -> list[np.ndarray | None]:
+    """One policy call on the frames of every group; split back per group."""
+    if policy is None:
+        return [None] * len(observations)
+    frames = [f for live, f, _ in observations if len(live)]
+    speeds = [s for live, _, s in observations if len(live)]
+    if not frames:
+        return [None] * len(observations)
+    actions = np.asarray(policy(np.concatenate(frames), np.concatenate(speeds)), np.float32)
+    if actions.shape != (sum(len(f) for f in frames), 3) or not np.all(np.isfinite(actions)):
+        raise ValueError(f"the policy must return finite (N, 3) actions, got {actions.shape}")
+    out, start = [], 0
+    for live, _, _ in observations:
+        out.append(actions[start : start + len(live)] if len(live) else None)
+        start += len(live)
+    return out
+
+
+def summarise(results: list[dict]) -> dict:
+    keys = ("reward", "lap_fraction", "off_road_fraction")
+    summary = {k: float(np.mean([r[k] for r in results])) for k in keys}
+    summary["laps_finished"] = int(sum(r["lap_finished"] for r in results))
+    summary["tracks"] = len(results)
+    return summary

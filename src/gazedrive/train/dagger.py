@@ -1,0 +1,253 @@
+"""DAgger with the oracle as expert (Ross, Gordon and Bagnell 2011).
+
+Plain behavioral cloning trains on the oracle's own states only; its driver never sees the
+states its own mistakes lead to, and small errors compound. Each DAgger round
+
+1. drives the current driver on fresh *training* track seeds (never the held-out ones),
+   with the mixture policy of the paper: per step, the oracle's action is executed with
+   probability β_i, the driver's otherwise;
+2. records every visited frame with the oracle's clean action for that true state as the
+   label (the oracle is a path follower on the car's pose, so it can label any state);
+3. appends those drives to the run's dataset as ordinary episodes (``source: "dagger"``,
+   ``round``, ``beta`` in episodes.parquet; split ``train``);
+4. fine-tunes the driver on the whole aggregated dataset from the previous round's weights.
+
+β schedule: β_i = β0^i (β0 = 0.5: 0.5, 0.25, 0.125, ...). Round 1 keeps the car near the
+oracle's line half the time, so its drives stay on states the next policy will meet
+instead of the far-off grass an untrained-for recovery ends on; later rounds give the driver
+the wheel. Drives that leave the road by more than ``stop_off_road`` end early: frames of a
+car stranded in the grass teach nothing about driving the lap.
+
+Attention drivers (Model2/3) work unchanged: their RoadSal or Net1 is frozen and computes
+its map from the frames, so DAgger needs no new gaze.
+
+Folder ``OUT``::
+
+    OUT/data/                    the aggregated dataset: the base dataset's episodes (hard
+                                 links, nothing copied) + every round's drives
+    OUT/rounds/round_NN/         the training run of round NN (round_00 is the base run's copy)
+    OUT/dagger.json              config, and one entry per completed round (the commit point)
+    OUT/config.json, weights...  the last completed round's run (OUT is a driver run folder)
+
+A killed run resumes from its last completed round: a half-done round's episodes are
+deleted and the round is driven again (its drives are deterministic).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from gazedrive import constants as K
+from gazedrive.config import StageConfig
+from gazedrive.data.store import DatasetReader, episode_name, rebuild_index
+from gazedrive.errors import GazedriveError
+from gazedrive.io import read_json, write_json
+from gazedrive.models.io import ATTENTION_FILE, WEIGHTS_FILE
+from gazedrive.models.pipeline import Pipeline
+from gazedrive.sim.env import ROAD_HALF_WIDTH
+from gazedrive.sim.lockstep import DriveSpec, run_drives, summarise
+
+DAGGER_SEED_BASE = 500_000  # training tracks only: far from collect seeds and held-out 900000+
+CURVE_SEED_BASE = 800_000  # validation tracks for the per-round curve (not the held-out ones)
+EPISODE_BASE = 100_000  # DAgger episodes are numbered from here, round·1000 + drive
+RUN_FILES = ("config.json", WEIGHTS_FILE, ATTENTION_FILE, "metrics.jsonl")
+
+
+@dataclass(frozen=True)
+class DaggerConfig(StageConfig):
+    rounds: int = 3
+    drives_per_round: int = 8
+    max_steps: int = 1000
+    beta0: float = 0.5  # β_i = beta0 ** i
+    epochs_per_round: int = 2
+    stop_off_road: float = 3 * ROAD_HALF_WIDTH
+    curve_tracks: int = 4  # validation tracks driven after every round (0: no curve)
+    workers: int = 2
+    seed: int = 0  # which DAgger tracks: DAGGER_SEED_BASE + seed·10000 + round·100 + drive
+
+    def __post_init__(self) -> None:
+        checks = [
+            (1 <= self.rounds <= 50, f"rounds must be 1..50, got {self.rounds}"),
+            (1 <= self.drives_per_round <= 99, "drives_per_round must be 1..99"),
+            (self.max_steps >= 1, "max_steps must be ≥ 1"),
+            (0.0 <= self.beta0 <= 1.0, f"beta0 must be in [0, 1], got {self.beta0}"),
+            (self.epochs_per_round >= 1, "epochs_per_round must be ≥ 1"),
+            (self.stop_off_road > 0, "stop_off_road must be > 0"),
+            (0 <= self.curve_tracks <= 100, "curve_tracks must be 0..100"),
+            (self.workers >= 1, "workers must be ≥ 1"),
+            (0 <= self.seed < 40, f"seed must be 0..39, got {self.seed}"),
+        ]
+        for ok, message in checks:
+            if not ok:
+                raise ValueError(message)
+
+    def beta(self, round_: int) -> float:
+        return self.beta0**round_
+
+    def track_seed(self, round_: int, drive: int) -> int:
+        return DAGGER_SEED_BASE + self.seed * 10_000 + round_ * 100 + drive
+
+
+def link_dataset(source: Path, target: Path) -> None:
+    """``target`` holds every episode of ``source`` as hard links (copies across devices)."""
+    for sub in (K.META_DIR, K.DATA_DIR, K.FRAMES_DIR):
+        (target / sub).mkdir(parents=True, exist_ok=True)
+    shutil.copy2(source / K.META_DIR / K.INFO_FILE, target / K.META_DIR / K.INFO_FILE)
+    for sub in (K.DATA_DIR, K.FRAMES_DIR):
+        for path in (source / sub).glob("ep_*"):
+            dest = target / sub / path.name
+            if dest.exists():
+                continue
+            try:
+                os.link(path, dest)
+            except OSError:
+                shutil.copy2(path, dest)
+    rebuild_index(target)
+
+
+def round_episodes(config: DaggerConfig, round_: int) -> list[int]:
+    return [EPISODE_BASE + round_ * 1000 + j for j in range(config.drives_per_round)]
+
+
+def drop_episodes(data: Path, indices: list[int]) -> None:
+    """Remove a half-done round's episodes (data file first: it is the commit point)."""
+    for i in indices:
+        (data / K.DATA_DIR / f"{episode_name(i)}.parquet").unlink(missing_ok=True)
+        (data / K.FRAMES_DIR / f"{episode_name(i)}.npz").unlink(missing_ok=True)
+
+
+def dagger(
+    base_run: str | Path,
+    out: str | Path,
+    config: DaggerConfig | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Run (or resume) DAgger from the trained driver ``base_run``; returns dagger.json."""
+    from gazedrive.train.config import TrainConfig
+    from gazedrive.train.loop import fit
+
+    config = config or DaggerConfig()
+    base_run, out = Path(base_run), Path(out)
+    base = read_json(base_run / "config.json", "a driver run's config")
+    if base.get("task") != "driver" or not (base_run / WEIGHTS_FILE).is_file():
+        raise GazedriveError(f"{base_run}: not a trained driver run (config task 'driver')")
+    state_path = out / "dagger.json"
+    state = read_json(state_path, "DAgger progress") if state_path.is_file() else None
+    if state is not None and state["config"] != config.to_dict():
+        raise GazedriveError(f"{state_path}: cannot resume with different DAgger settings")
+    data = out / "data"
+    if state is None:
+        out.mkdir(parents=True, exist_ok=True)
+        link_dataset(Path(base["data"]), data)
+        _copy_run(base_run, out / "rounds" / "round_00")
+        curve = _curve(out / "rounds" / "round_00", base, config, progress)
+        state = {"config": config.to_dict(), "base_run": str(base_run), "rounds": []}
+        state["rounds"].append({"round": 0, "beta": 1.0, "episodes": [], "curve": curve})
+        write_json(state_path, state)
+    for round_ in range(len(state["rounds"]), config.rounds + 1):
+        previous = out / "rounds" / f"round_{round_ - 1:02d}"
+        episodes = round_episodes(config, round_)
+        drop_episodes(data, episodes)  # leftovers of a killed attempt at this round
+        drives = _drive_round(previous, data, base, config, round_, episodes, progress)
+        rebuild_index(data)
+        run = out / "rounds" / f"round_{round_:02d}"
+        train = TrainConfig.from_dict(
+            {
+                **{k: v for k, v in base.items() if k in TrainConfig.__dataclass_fields__},
+                "data": str(data),
+                "epochs": config.epochs_per_round,
+                "init": str(previous),
+            },
+            source=str(base_run / "config.json"),
+        )
+        fit(train, run, resume=(run / "checkpoint").is_dir(), overwrite=False, progress=progress)
+        curve = _curve(run, base, config, progress)
+        state["rounds"].append(
+            {
+                "round": round_,
+                "beta": config.beta(round_),
+                "episodes": episodes,
+                "drives": summarise(drives),
+                "frames": int(sum(d["steps"] for d in drives)),
+                "curve": curve,
+            }
+        )
+        write_json(state_path, state)  # the round's commit point
+    _copy_run(out / "rounds" / f"round_{config.rounds:02d}", out)
+    return state
+
+
+def _camera(base: dict[str, Any]) -> tuple[str, int]:
+    return str(base["camera"]), int(base["frame_shape"][0])
+
+
+def _drive_round(
+    run: Path,
+    data: Path,
+    base: dict[str, Any],
+    config: DaggerConfig,
+    round_: int,
+    episodes: list[int],
+    progress: bool,
+) -> list[dict]:
+    beta = config.beta(round_)
+    specs = [
+        DriveSpec(
+            seed=config.track_seed(round_, j),
+            max_steps=config.max_steps,
+            beta=beta,
+            mix_seed=config.seed,
+            stop_off_road=config.stop_off_road,
+            record_to=str(data),
+            episode_index=index,
+            meta={"source": "dagger", "round": round_, "beta": beta, "split": K.SPLIT_TRAIN},
+        )
+        for j, index in enumerate(episodes)
+    ]
+    camera, size = _camera(base)
+    return run_drives(
+        specs,
+        Pipeline.from_run(run).act,
+        camera,
+        size,
+        config.workers,
+        progress=progress,
+        desc=f"DAgger round {round_} (β={beta:.3g})",
+    )
+
+
+def _curve(run: Path, base: dict[str, Any], config: DaggerConfig, progress: bool) -> dict | None:
+    """The round's driver alone on the validation tracks: the per-round curve."""
+    if not config.curve_tracks:
+        return None
+    seeds = [CURVE_SEED_BASE + i for i in range(config.curve_tracks)]
+    specs = [DriveSpec(seed=s, max_steps=config.max_steps) for s in seeds]
+    camera, size = _camera(base)
+    drives = run_drives(
+        specs,
+        Pipeline.from_run(run).act,
+        camera,
+        size,
+        config.workers,
+        progress=progress,
+        desc=f"DAgger curve {run.name}",
+    )
+    return {**summarise(drives), "seeds": seeds}
+
+
+def _copy_run(run: Path, target: Path) -> None:
+    target.mkdir(parents=True, exist_ok=True)
+    for name in RUN_FILES:
+        if (run / name).is_file():
+            shutil.copy2(run / name, target / name)
+
+
+def dagger_episodes(reader: DatasetReader) -> list[int]:
+    eps = reader.episodes
+    if "source" not in eps.columns:
+        return []
+    return [int(i) for i in eps[eps["source"] == "dagger"][K.EPISODE_INDEX]]

@@ -1,0 +1,124 @@
+"""DAgger with the oracle on the real simulator: labels, aggregation, retraining, kill-resume;
+and drivers given the speed (training, pipeline, ONNX)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import onnxruntime as ort
+import pytest
+
+from gazedrive import constants as K
+from gazedrive.data.store import DatasetReader
+from gazedrive.models.export import export_onnx
+from gazedrive.models.pipeline import Pipeline
+from gazedrive.sim.env import CarRacingSimulator
+from gazedrive.sim.oracle import PurePursuitOracle
+from gazedrive.train.config import resolve_config
+from gazedrive.train.dagger import DaggerConfig, dagger, dagger_episodes
+from gazedrive.train.loop import fit
+from test_train_support import REPO
+
+TINY = {"rounds": 1, "drives_per_round": 2, "max_steps": 40, "epochs_per_round": 1}
+
+
+@pytest.fixture(scope="module")
+def speed_driver(tiny_dataset, tmp_path_factory):
+    """A Model1 given the speed, trained one epoch on the tiny dataset (round 0)."""
+    run = tmp_path_factory.mktemp("speed") / "model1s"
+    config = resolve_config(
+        "driver", str(tiny_dataset.root), epochs=1, batch_size=32, speed_input=True
+    )
+    fit(config, run, progress=False)
+    return run
+
+
+def test_speed_driver_pipeline_and_onnx_take_the_speed(speed_driver, tiny_dataset, tmp_path):
+    pipeline = Pipeline.from_run(speed_driver)
+    assert pipeline.takes_speed
+    frames = tiny_dataset.load_frames(4)[::15].copy()
+    slow = pipeline.act(frames, np.zeros(len(frames)))
+    fast = pipeline.act(frames, np.full(len(frames), 80.0))
+    assert not np.allclose(slow, fast)  # the speed reaches the actions
+    with pytest.raises(ValueError, match="speed"):
+        pipeline.act(frames)
+    export_onnx(pipeline, tmp_path / "m.onnx")
+    session = ort.InferenceSession(str(tmp_path / "m.onnx"), providers=["CPUExecutionProvider"])
+    speed = np.linspace(0, 90, len(frames)).astype(np.float32)
+    got = session.run(None, {"frames": frames, "speed": speed})[0]
+    assert np.abs(got - pipeline.act(frames, speed)).max() <= 1e-4
+
+
+def replay_labels(episode) -> np.ndarray:
+    """Re-drive the recorded executed actions and ask a fresh oracle at every state."""
+    sim = CarRacingSimulator(max_steps=len(episode.table) + 1)
+    try:
+        sim.reset(episode.meta["seed"])
+        oracle = PurePursuitOracle(sim.track())
+        executed = episode.table[list(K.EXECUTED_COLUMNS)].to_numpy(np.float32)
+        labels = []
+        for action in executed:
+            labels.append(oracle.act(sim.car_state()).action)
+            sim.step(action)
+        return np.stack(labels)
+    finally:
+        sim.close()
+
+
+def test_a_dagger_round_appends_oracle_labelled_episodes_that_training_reads(
+    speed_driver, tmp_path
+):
+    out = tmp_path / "dagger"
+    state = dagger(speed_driver, out, DaggerConfig(**TINY, curve_tracks=1, workers=1), False)
+    reader = DatasetReader(out / "data")
+    added = dagger_episodes(reader)
+    assert len(added) == 2 and [r["round"] for r in state["rounds"]] == [0, 1]
+    rows = reader.episodes.set_index(K.EPISODE_INDEX).loc[added]
+    assert set(rows["split"]) == {"train"} and set(rows["round"]) == {1}
+    assert set(rows["beta"]) == {0.5} and set(rows["source"]) == {"dagger"}
+    for index in added:
+        episode = reader.load_episode(index)
+        assert np.allclose(episode.actions, replay_labels(episode), atol=1e-6)
+        executed = episode.table[list(K.EXECUTED_COLUMNS)].to_numpy(np.float32)
+        assert not np.allclose(executed, episode.actions)  # the driver had the wheel at times
+    # The base episodes are there too (linked), and round 1 trained on all of them.
+    base = DatasetReader(json.loads((speed_driver / "config.json").read_text())["data"])
+    assert set(base.episode_indices()) < set(reader.episode_indices())
+    config = json.loads((out / "rounds" / "round_01" / "config.json").read_text())
+    train_frames = int(reader.episodes.query("split == 'train'")["length"].sum())
+    assert config["fit_samples"] + config["val_samples"] == train_frames
+    assert config["init"].endswith("round_00") and config["speed_input"] is True
+    assert Pipeline.from_run(out).takes_speed  # OUT is the last round's driver run
+    assert state["rounds"][1]["curve"]["tracks"] == 1
+
+
+def test_dagger_killed_mid_round_keeps_every_completed_round(speed_driver, tmp_path):
+    out = tmp_path / "dagger"
+    command = [
+        sys.executable, "-m", "gazedrive.cli", "dagger", str(speed_driver), "--out", str(out),
+        "--rounds", "2", "--drives-per-round", "2", "--max-steps", "40",
+        "--epochs-per-round", "1", "--curve-tracks", "0", "--workers", "1", "--no-progress",
+    ]  # fmt: skip
+    env = {**os.environ, "SDL_VIDEODRIVER": "dummy"}
+    proc = subprocess.Popen(command, cwd=REPO, env=env, stdout=subprocess.DEVNULL)
+    state_file, deadline = out / "dagger.json", time.time() + 240
+    while time.time() < deadline:  # kill once round 1 is committed and round 2 has begun
+        if state_file.is_file() and len(json.loads(state_file.read_text())["rounds"]) == 2:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    killed = json.loads(state_file.read_text())
+    assert len(killed["rounds"]) == 2  # rounds 0 and 1 committed, round 2 not
+    done = subprocess.run(command, cwd=REPO, env=env, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]
+    final = json.loads(state_file.read_text())
+    assert final["rounds"][:2] == killed["rounds"]
+    assert [r["round"] for r in final["rounds"]] == [0, 1, 2]
+    assert len(dagger_episodes(DatasetReader(out / "data"))) == 4
