@@ -94,6 +94,7 @@ def test_a_dagger_round_appends_oracle_labelled_episodes_that_training_reads(
     train_frames = int(reader.episodes.query("split == 'train'")["length"].sum())
     assert config["fit_samples"] + config["val_samples"] == train_frames
     assert config["init"].endswith("round_00") and config["speed_input"] is True
+    assert config["select"] == "last"  # a round keeps the driver trained on its data
     assert Pipeline.from_run(out).takes_speed  # OUT is the last round's driver run
     assert state["rounds"][1]["curve"]["tracks"] == 1
 
@@ -102,7 +103,7 @@ def test_dagger_killed_mid_round_keeps_every_completed_round(speed_driver, tmp_p
     out = tmp_path / "dagger"
     command = [
         sys.executable, "-m", "gazedrive.cli", "dagger", str(speed_driver), "--out", str(out),
-        "--rounds", "2", "--drives-per-round", "2", "--max-steps", "40",
+        "--rounds", "2", "--drives-per-round", "1", "--max-steps", "30",
         "--epochs-per-round", "1", "--curve-tracks", "0", "--workers", "1", "--no-progress",
     ]  # fmt: skip
     env = {**os.environ, "SDL_VIDEODRIVER": "dummy"}
@@ -121,4 +122,4 @@ def test_dagger_killed_mid_round_keeps_every_completed_round(speed_driver, tmp_p
     final = json.loads(state_file.read_text())
     assert final["rounds"][:2] == killed["rounds"]
     assert [r["round"] for r in final["rounds"]] == [0, 1, 2]
-    assert len(dagger_episodes(DatasetReader(out / "data"))) == 4
+    assert len(dagger_episodes(DatasetReader(out / "data"))) == 2

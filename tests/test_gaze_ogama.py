@@ -69,8 +69,12 @@ def trial_data(trial: int = 1, seconds: float = 4.0):
     return trial, samples, events
 
 
-def write_text(path: Path, trials, sep: str = "\t", comma: bool = False, subject: str = "P01"):
+def write_text(
+    path: Path, trials, sep: str = "\t", comma: bool = False, subject: str = "P01", number=None
+):
     def num(v) -> str:
+        if number is not None:  # how the exporting machine formats gaze and pupil numbers
+            return number(v)
         text = f"{v:g}" if isinstance(v, float) else str(v)
         return text.replace(".", ",") if comma else text
 
@@ -314,3 +318,151 @@ def test_database_without_the_subject_table_or_with_text_in_numbers(tiny_dataset
     with pytest.raises(GazedriveError, match=r"x\.db"):
         import_ogama(not_db, root, CONFIG)
     assert _no_output(root)
+
+
+def n4(value: float, culture: str = "en-US", decimals: int = 4) -> str:
+    """.NET's N4 (or N<decimals>) in en-US or de-DE: group separators and fixed decimals."""
+    text = f"{value:,.{decimals}f}"
+    return text.translate(str.maketrans(",.", ".,")) if culture == "de-DE" else text
+
+
+BIG_RECT = (1000.0, 600.0, 768.0, 768.0)  # a frame shown right of x = 1000 on a wide screen
+
+
+@pytest.mark.parametrize("culture", ["en-US", "de-DE"])
+@pytest.mark.parametrize("sep", ["\t", ";"])
+def test_n4_numbers_with_group_separators_are_read_in_both_cultures(tmp_path, culture, sep):
+    # Gaze at frame (40, 30) → screen (1320, 840): written 1,320.0000 or 1.320,0000.
+    trial, samples, events = trial_data()
+    samples = [(t, p, x + 900.0 if x else x, y + 550.0 if y else y) for t, p, x, y in samples]
+    path = write_text(
+        tmp_path / "n4.txt", [(trial, samples, events)], sep=sep, number=lambda v: n4(v, culture)
+    )
+    text = path.read_text()
+    assert ("1,320.0000" if culture == "en-US" else "1.320,0000") in text
+    (rec,), source = read_recordings(path)
+    assert rec.gaze[0].tolist() == [1320.0, 840.0] and rec.pupil[0].tolist() == [3.25, 3.25]
+    stream = to_stream(rec, OgamaImportConfig(frame_rect=BIG_RECT), (96, 96), source)
+    assert np.allclose(stream.x[stream.valid], 40.0) and np.allclose(stream.y[stream.valid], 30.0)
+    assert int((~stream.valid).sum()) == 12  # the blink (0,0) is still a blink
+
+
+def test_a_culture_the_file_does_not_settle_or_two_cultures_are_refused(tmp_path):
+    trial, samples, events = trial_data()
+    whole = [(t, 3.0, 1234.0, 1500.0) for t, _, _, _ in samples]  # every number like 1,234
+    ambiguous = write_text(
+        tmp_path / "amb.txt", [(trial, whole, events)], number=lambda v: n4(v, decimals=0)
+    )
+    with pytest.raises(
+        GazedriveError,
+        match=r"amb\.txt, line 4: column GazePosX: '1,234' is 1234 in en-US but 1\.234 in "
+        r"de-DE, and no number in the file tells which culture exported it; expected",
+    ):
+        read_recordings(ambiguous)
+    # The same file with one pupil written with decimals (3.25) settles it: en-US.
+    settled = [*whole[:5], (whole[5][0], 3.25, 1234.0, 1500.0), *whole[6:]]
+    path = write_text(
+        tmp_path / "settled.txt",
+        [(trial, settled, events)],
+        number=lambda v: n4(v, decimals=0 if v != 3.25 else 2),
+    )
+    (rec,), _ = read_recordings(path)
+    assert rec.gaze[0].tolist() == [1234.0, 1500.0] and rec.pupil[5].tolist() == [3.25, 3.25]
+    mixed = iter([n4(1234.5, "en-US"), n4(1234.5, "de-DE")] * 1000)
+    path = write_text(tmp_path / "mixed.txt", [trial_data()], number=lambda v: next(mixed))
+    with pytest.raises(
+        GazedriveError,
+        match=r"mixed\.txt: numbers in two cultures: line 4, column PupilDiaX: '1,234\.5000' is "
+        r"en-US \(1,234\.5\) but line 4, column PupilDiaY: '1\.234,5000' is de-DE .*expected "
+        r"one culture in the whole file",
+    ):
+        read_recordings(path)
+
+
+@pytest.mark.parametrize(
+    ("column", "value", "message"),
+    [
+        ("TrialSequence", "inf", r"column TrialSequence: 'inf' is not a number"),
+        ("TrialSequence", "1e20", r"column TrialSequence: '1e20' is outside the valid range \(expected a whole trial"),
+        ("TrialSequence", "1.5", r"column TrialSequence: '1.5' is not a whole number \(expected a whole trial"),
+        ("TrialSequence", "-1", r"column TrialSequence: '-1' is outside the valid range"),
+        ("TrialSequence", " ", r"empty TrialSequence"),
+        ("GazePosX", "1e30", r"column GazePosX: '1e30' is outside the valid range \(expected "
+         r"screen pixels within ±100000\)"),
+        ("GazePosY", "-Infinity", r"column GazePosY: '-Infinity' is not a number"),
+        ("Time", "1e300", r"column Time: '1e300' is outside the valid range \(expected a time"),
+        ("Time", "nan", r"column Time: 'nan' is not a number"),
+        ("PupilDiaX", "1e999", r"column PupilDiaX: '1e999' is outside the valid range"),
+    ],
+)  # fmt: skip
+def test_non_finite_and_absurd_numbers_are_refused_by_line_and_column(
+    tmp_path, column, value, message
+):
+    path = _malformed(tmp_path, lambda ls: set_field(ls, 9, column, value))
+    with pytest.raises(GazedriveError, match=r"bad\.txt, line 10: " + message) as info:
+        read_recordings(path)
+    assert "\n" not in str(info.value)
+
+
+def test_nan_gaze_is_a_lost_sample_and_a_marker_without_time_is_named(tmp_path):
+    path = _malformed(tmp_path, lambda ls: set_field(ls, 9, "GazePosX", "NaN"))
+    recordings, source = read_recordings(path)
+    stream = to_stream(recordings[0], CONFIG, (96, 96), source)
+    assert not stream.valid[6] and stream.valid[5]  # line 10 is sample 6 of trial 1
+    # Line 244 is trial 1's F5 key press; with its EventTime emptied the marker has no time.
+    path = _malformed(tmp_path, lambda ls: set_field(ls, 243, "EventTime", ""))
+    recordings, source = read_recordings(path)
+    with pytest.raises(GazedriveError, match=r"line 244: key F5 has no EventTime"):
+        to_stream(recordings[0], CONFIG, (96, 96), source)
+
+
+def test_database_numbers_are_range_checked_too(tmp_path):
+    db = write_db(tmp_path / "r.db", [trial_data()])
+    con = sqlite3.connect(db)
+    con.execute("update P01Rawdata set GazePosY = 1e30 where ID = 4")
+    con.commit()
+    con.close()
+    with pytest.raises(
+        GazedriveError,
+        match=r"r\.db, table P01Rawdata, row ID 4: column GazePosY: '1e\+30' is outside",
+    ):
+        read_recordings(db)
+
+
+@pytest.mark.parametrize("rect", [(0, 0, float("nan"), 96), (0, float("inf"), 96, 96)])
+def test_frame_rect_must_be_finite(rect):
+    with pytest.raises(ValueError, match="frame_rect"):
+        OgamaImportConfig(frame_rect=rect)
+
+
+@pytest.mark.parametrize(
+    ("sql", "message"),
+    [
+        ("update P01Rawdata set TrialSequence = '' where ID = 5", r"row ID 5: empty TrialSequence"),
+        ("update P01Rawdata set Time = '' where ID = 6", r"row ID 6: sample without a Time"),
+        ("update Trials set TrialStartTime = 'soon' where ID = 1",
+         r"table Trials, row ID 1: column TrialStartTime: 'soon' is not a number"),
+        ("update TrialEvents set EventTime = 1e300 where ID = 1",
+         r"TrialEvents row ID 1: column EventTime: '1e\+300' is outside the valid range"),
+    ],
+)  # fmt: skip
+def test_database_values_of_the_wrong_kind_are_named(tmp_path, sql, message):
+    db = write_db(tmp_path / "k.db", [trial_data()])
+    con = sqlite3.connect(db)
+    con.execute(sql)
+    con.commit()
+    con.close()
+    with pytest.raises(GazedriveError, match=message):
+        read_recordings(db)
+
+
+def test_database_text_fields_stored_as_blobs_or_numbers_are_read_as_text(tmp_path):
+    db = write_db(tmp_path / "b.db", [trial_data()])
+    con = sqlite3.connect(db)
+    con.execute("update TrialEvents set EventParam = ? where EventParam = 'Left'", (b"\xffL",))
+    con.execute("update Trials set TrialName = 42")
+    con.commit()
+    con.close()
+    (rec,), source = read_recordings(db)
+    assert rec.trial_name == "42" and "\ufffdL" in rec.events["param"].tolist()
+    assert to_stream(rec, CONFIG, (96, 96), source).markers == {"start": 500.5, "end": 503.48}

@@ -134,3 +134,103 @@ def test_sync_dataset_writes_the_format(tiny_dataset, tmp_path):
 def test_sync_without_streams_says_what_to_run(tiny_dataset):
     with pytest.raises(GazedriveError, match="gaze synth"):
         sync_dataset(tiny_dataset.root, SyncConfig(), progress=False)
+
+
+def _one_frame(x: list[float], y: list[float] | None = None, config: SyncConfig | None = None):
+    """Sync five valid samples 10 ms apart to one frame just after the last (the reference)."""
+    n = len(x)
+    stream = _stream(
+        t=np.arange(n) * 0.01,
+        x=x,
+        y=y if y is not None else [20.0] * n,
+        valid=[True] * n,
+        markers={"start": 0.0},
+    )
+    frame = np.array([(n - 1) * 0.01 + 0.001])
+    points, _ = sync_episode(stream, frame, {"start": 0.0}, config or SyncConfig(), W, H)
+    return float(points["x"][0]), float(points["y"][0]), int(points["n_samples"][0])
+
+
+def test_a_lone_outlier_reference_gives_way_to_the_four_agreeing_samples():
+    # Samples (oldest first) 10, 11, 12, 13 agree; the reference (newest, k = 0) is at 40,
+    # 27 px from its nearest neighbour (radius 4.229 px): the reference is the outlier.
+    # Newest other sample (13, k = 1) is the anchor; 10..13 lie within the radius of it.
+    # x = (13·0.8 + 12·0.64 + 11·0.512 + 10·0.4096) / (0.8 + 0.64 + 0.512 + 0.4096)
+    #   = 27.808 / 2.3616 = 11.77507
+    x, y, n = _one_frame([10.0, 11.0, 12.0, 13.0, 40.0])
+    assert x == pytest.approx(27.808 / 2.3616, abs=1e-4) and y == 20.0 and n == 4
+    # The same in y: distance is 2-D.
+    x, y, n = _one_frame([10.0] * 5, [20.0, 20.0, 21.0, 21.0, 60.0])
+    assert x == 10.0 and y == pytest.approx(
+        (21 * 0.8 + 21 * 0.64 + 20 * 0.512 + 20 * 0.4096) / 2.3616, abs=1e-4
+    )
+
+
+def test_the_paper_rule_holds_when_the_reference_has_a_neighbour_or_no_majority():
+    # Saccade: the reference and the sample before it are at the new place (40, 41): the
+    # reference has a neighbour, so the paper's rule keeps those two and drops the old three.
+    x, _, n = _one_frame([10.0, 11.0, 12.0, 41.0, 40.0])
+    assert n == 2 and x == pytest.approx((40 * 1 + 41 * 0.8) / 1.8, abs=1e-4)
+    # Reference isolated, but the others do not agree (newest other at 70, the rest near 10):
+    # only 1 of 5 samples is near the anchor, no majority → the reference stands alone.
+    x, _, n = _one_frame([10.0, 11.0, 12.0, 70.0, 40.0])
+    assert (x, n) == (40.0, 1)
+    # Two samples only (reference + one, far apart): no majority of others can exist.
+    x, _, n = _one_frame([10.0, 40.0])
+    assert (x, n) == (40.0, 1)
+    # A majority of three of five (anchor 13 and 12, 11 agree; 70 does not) is enough:
+    # x = (13·0.8 + 12·0.64 + 11·0.512) / (0.8 + 0.64 + 0.512) = 23.712 / 1.952
+    x, _, n = _one_frame([70.0, 11.0, 12.0, 13.0, 40.0])
+    assert n == 3 and x == pytest.approx(23.712 / 1.952, abs=1e-4)
+
+
+def test_long_windows_are_bounded_and_processed_in_blocks():
+    # A window of 127 (the largest) over a long episode gives the same points as frame by frame.
+    rng = np.random.default_rng(0)
+    t = np.arange(0, 30, 1 / 60)
+    stream = _stream(
+        t,
+        rng.uniform(0, 96, len(t)),
+        rng.uniform(0, 96, len(t)),
+        rng.random(len(t)) > 0.1,
+        {"start": 0.0},
+    )
+    frames = np.arange(0.05, 29.9, 1 / 50)
+    config = SyncConfig(window=127, max_age_s=1.0)
+    whole, _ = sync_episode(stream, frames, {"start": 0.0}, config, W, H)
+    one, _ = sync_episode(stream, frames[100:101], {"start": 0.0}, config, W, H)
+    assert whole["n_samples"].max() <= 127
+    np.testing.assert_array_equal(
+        whole.iloc[100][["x", "y", "n_samples"]].to_numpy(),
+        one.iloc[0][["x", "y", "n_samples"]].to_numpy(),
+    )
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"window": 1_000_000_000}, r"window must be a whole number of samples in 1\.\.127"),
+        ({"window": 0}, "window"),
+        ({"window": 2.5}, "window"),
+        ({"window": True}, "window"),
+        ({"max_age_s": float("inf")}, "max_age_s must be a finite number"),
+        ({"max_age_s": float("nan")}, "max_age_s"),
+        ({"max_age_s": 1e9}, "max_age_s"),
+        ({"outlier_radius_frac": float("inf")}, "outlier_radius_frac"),
+        ({"weight_decay": float("nan")}, "weight_decay"),
+        ({"max_drift_ppm": float("nan")}, "max_drift_ppm"),
+    ],
+)
+def test_sync_config_refuses_values_that_cannot_work(change, message):
+    with pytest.raises(ValueError, match=message):
+        SyncConfig(**change)
+
+
+def test_sync_cli_refuses_a_huge_window_in_one_line(tiny_dataset, capsys):
+    from gazedrive.cli import main
+
+    assert main(["sync", str(tiny_dataset.root), "--window", "1000000000"]) == 2
+    assert main(["sync", str(tiny_dataset.root), "--max-age-ms", "inf"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and "window must be a whole number" in err[0]
+    assert "max_age_s must be a finite number" in err[1] and "--max-age-ms inf" in err[1]

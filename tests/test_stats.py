@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gazedrive.eval.stats import bootstrap_ci, paired_difference
+from gazedrive.eval.stats import bootstrap_ci, paired_difference, t_interval
 
 
 def test_interval_contains_the_mean_and_shrinks_with_n():
@@ -37,3 +37,17 @@ def test_paired_difference_removes_shared_variation():
     assert bootstrap_ci(a).high - bootstrap_ci(a).low > 1.0
     with pytest.raises(ValueError, match="same shape"):
         paired_difference([1.0], [1.0, 2.0])
+
+
+def test_t_interval_worked_example():
+    # Differences 0.1, 0.3, 0.2: mean 0.2, s = 0.1, t(0.975, 2) = 4.302653, half = 0.248414.
+    d = t_interval([0.1, 0.3, 0.2])
+    assert d.mean == pytest.approx(0.2)
+    assert d.high - d.mean == pytest.approx(4.302653 * 0.1 / np.sqrt(3), rel=1e-6)
+    assert d.low == pytest.approx(0.2 - 0.248414, abs=1e-6) and d.n == 3
+    # The bootstrap of the same three values cannot reach beyond their range: too narrow.
+    boot = bootstrap_ci([0.1, 0.3, 0.2])
+    assert boot.low >= 0.1 and d.low < 0 < boot.low
+    assert paired_difference([1.1, 1.3, 1.2], [1.0, 1.0, 1.0]).as_dict() == pytest.approx(
+        {"mean": 0.2, "low": d.low, "high": d.high, "n": 3}
+    )

@@ -35,7 +35,11 @@ VERB_ORDER = (
 
 def verb_modules() -> list[str]:
     """Every module of this package that defines ``register``, in pipeline order."""
-    names = [m.name for m in pkgutil.iter_modules(__path__) if m.name not in ("common", "__main__")]
+    names = [
+        m.name
+        for m in pkgutil.iter_modules(__path__)
+        if m.name not in ("common", "options", "__main__")
+    ]
     return sorted(names, key=lambda n: (VERB_ORDER.index(n) if n in VERB_ORDER else 99, n))
 
 

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from gazedrive.cli.common import positive_int
+from gazedrive.cli.common import add_no_progress, add_resume_overwrite, positive_int, verb_parser
+from gazedrive.cli.options import add_config_options, config_from_args
 from gazedrive.sim.collect import CollectConfig, collect
 
 EPILOG = """\
@@ -20,62 +21,32 @@ Ctrl-C keeps finished episodes and --resume records the rest.
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
+    p = verb_parser(
+        sub,
         "collect",
         help="record the oracle path follower driving CarRacing (frames, actions, poses)",
         description="Record frames, the oracle's actions, sim timestamps, car pose, the "
         "look-ahead target and the track centre line, one file set per episode.",
         epilog=EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--out", required=True, help="output dataset folder")
+    add_config_options(p, CollectConfig, exclude=("oracle",))
     p.add_argument(
-        "--episodes", type=positive_int, default=10, help="episodes to record (default 10)"
-    )
-    p.add_argument("--workers", type=positive_int, default=1, help="parallel processes (default 1)")
-    p.add_argument("--seed", type=int, default=0, help="base seed of the tracks (default 0)")
-    p.add_argument("--max-steps", type=positive_int, default=1000, help="step limit per episode")
-    p.add_argument(
-        "--noise",
-        type=float,
-        default=0.0,
-        help="std of a correlated steering perturbation the car executes; labels stay the "
-        "oracle's clean action, so the data shows recoveries (default 0)",
-    )
-    p.add_argument(
-        "--camera",
-        choices=("top", "hood"),
-        default="top",
-        help="top: CarRacing's top-down chase view (default); hood: a first-person road view "
-        "drawn from the same world (no HUD)",
-    )
-    p.add_argument(
-        "--frame-size",
+        "--workers",
         type=positive_int,
-        default=96,
-        help="frame width and height in pixels, hood camera only (default 96)",
+        default=1,
+        metavar="N",
+        help="parallel processes (default: 1)",
     )
-    mode = p.add_mutually_exclusive_group()
-    mode.add_argument("--resume", action="store_true", help="continue an interrupted collection")
-    mode.add_argument("--overwrite", action="store_true", help="replace an existing dataset")
-    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    add_resume_overwrite(
+        p, resume="continue an interrupted collection", overwrite="replace an existing dataset"
+    )
+    add_no_progress(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from gazedrive.errors import GazedriveError
-
-    try:
-        config = CollectConfig(
-            episodes=args.episodes,
-            seed=args.seed,
-            max_steps=args.max_steps,
-            noise=args.noise,
-            camera=args.camera,
-            frame_size=args.frame_size,
-        )
-    except ValueError as exc:
-        raise GazedriveError(str(exc)) from exc
+    config = config_from_args(CollectConfig, args)
     index = collect(
         config, args.out, args.workers, args.resume, args.overwrite, not args.no_progress
     )

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from gazedrive.cli.common import positive_int
+from gazedrive.cli.common import verb_parser
+from gazedrive.cli.options import add_config_options, config_from_args
 
 EPILOG = """\
 RUN_DIR is a reproduction folder: data/ (collect → salmaps) and runs/seed_<s>/ holding
@@ -17,43 +18,29 @@ examples:
   gazedrive evaluate runs/repro --tracks 10 --workers 2
 """
 
+# The shorter names this verb has always used.
+FLAGS = {"closed_loop_tracks": {"flag": "--tracks"}, "closed_loop_steps": {"flag": "--max-steps"}}
+
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
+    from gazedrive.eval.evaluate import EvaluateConfig
+
+    p = verb_parser(
+        sub,
         "evaluate",
         help="offline MSE (Table 1), saliency metrics and closed-loop driving, over seeds",
         description="Evaluate every trained model of a reproduction folder.",
         epilog=EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("run_dir", help="reproduction folder (data/ and runs/)")
-    p.add_argument(
-        "--tracks", type=positive_int, default=5, help="held-out tracks driven in closed loop (5)"
-    )
-    p.add_argument(
-        "--max-steps", type=positive_int, default=1000, help="step limit per closed-loop drive"
-    )
-    p.add_argument(
-        "--workers", type=positive_int, default=2, help="parallel closed-loop processes (2)"
-    )
-    p.add_argument(
-        "--saliency-stride",
-        type=positive_int,
-        default=5,
-        help="score every n-th held-out frame for saliency metrics (5)",
-    )
+    add_config_options(p, EvaluateConfig, exclude=("samples",), options=FLAGS)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from gazedrive.eval.evaluate import EvaluateConfig, evaluate_all
 
-    config = EvaluateConfig(
-        closed_loop_tracks=args.tracks,
-        closed_loop_steps=args.max_steps,
-        workers=args.workers,
-        saliency_stride=args.saliency_stride,
-    )
+    config = config_from_args(EvaluateConfig, args)
     results = evaluate_all(args.run_dir, config)
     for name, row in results["offline"]["table"].items():
         ci = row["ci"]["mean"]

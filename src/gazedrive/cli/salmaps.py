@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from gazedrive.errors import GazedriveError
+from gazedrive.cli.common import add_no_progress, verb_parser
+from gazedrive.cli.options import add_config_options, config_from_args
 
 EPILOG = """\
 examples:
@@ -19,41 +20,47 @@ runs/demo/salmaps/<config hash>/ with ep_XXXXXX.npz, config.json and overview.pn
 """
 
 
+# The flag names this verb has always used, and, until SaliencyConfig's fields carry their
+# own help metadata (gaze/saliency.py), the help texts.
+FLAGS = {
+    "sync_hash": {
+        "flag": "--sync",
+        "metavar": "HASH",
+        "help": "sync folder to read",
+        "default_text": "the latest",
+    },
+    "sigma_frac": {
+        "flag": "--sigma",
+        "metavar": "FRACTION",
+        "help": "sigma as a fraction of the frame width (the paper's 20 px of 227)",
+    },
+    "debias": {"flag": "--no-debias", "help": "add the central-bias corner crops (section 2.2)"},
+}
+EXCLUDE = ("central_side_sigmas", "crop_reach_sigmas", "mask_hud_in_crops")
+
+
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
+    from gazedrive.gaze.saliency import SaliencyConfig
+
+    p = verb_parser(
+        sub,
         "salmaps",
         help="turn synced gaze into saliency maps (+ central-bias corner crops)",
         description="Gaussian saliency maps (eq. 1) per frame and the translation heuristic "
         "against central bias (section 2.2).",
         epilog=EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("dataset", help="dataset folder with sync/ output")
-    p.add_argument(
-        "--sync", default="", metavar="HASH", help="sync folder to read (default: latest)"
-    )
-    p.add_argument(
-        "--sigma",
-        type=float,
-        default=20 / 227,
-        metavar="FRACTION",
-        help="sigma as a fraction of the frame width (default 20/227)",
-    )
-    p.add_argument("--no-debias", action="store_true", help="skip the central-bias crops")
+    add_config_options(p, SaliencyConfig, exclude=EXCLUDE, options=FLAGS)
     p.add_argument("--figure", help="also write the overlay figure (PNG) here")
-    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    add_no_progress(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from gazedrive.gaze.saliency import SaliencyConfig, load_salmaps, salmaps_dataset
 
-    try:
-        config = SaliencyConfig(
-            sync_hash=args.sync, sigma_frac=args.sigma, debias=not args.no_debias
-        )
-    except ValueError as exc:
-        raise GazedriveError(str(exc)) from exc
+    config = config_from_args(SaliencyConfig, args)
     out = salmaps_dataset(args.dataset, config, figure=args.figure, progress=not args.no_progress)
     maps = load_salmaps(args.dataset, out.name)
     n_aug = sum(len(maps.load(i)["aug_source"]) for i in maps.episodes)

@@ -23,6 +23,7 @@ import numpy as np
 from gazedrive.sim.env import ROAD_HALF_WIDTH, CarRacingSimulator
 from gazedrive.sim.lockstep import (
     BatchPolicy,
+    CentreLine,
     DriveResult,
     DriveSpec,
     distance_to_centre_line,
@@ -38,6 +39,7 @@ __all__ = [
     "HELD_OUT_SEED_BASE",
     "DriveResult",
     "OraclePolicy",
+    "distance_to_centre_line",
     "drive",
     "evaluate_closed_loop",
     "held_out_seeds",
@@ -71,13 +73,14 @@ def drive(
     try:
         frame = view.frame(sim, sim.reset(seed))
         track_xy = sim.track()[:, 2:4]
+        centre = CentreLine(track_xy)
         policy.reset(sim)
         total, off, steps, lap = 0.0, 0, 0, False
         while True:
             action = np.asarray(policy.act(frame, sim.car_state().speed), dtype=np.float32)
             result = sim.step(np.clip(action, [-1, 0, 0], [1, 1, 1]).astype(np.float32))
             frame, total, steps = view.frame(sim, result.frame), total + result.reward, steps + 1
-            off += distance_to_centre_line(sim.car_state().position, track_xy) > ROAD_HALF_WIDTH
+            off += centre.distance(sim.car_state().position) > ROAD_HALF_WIDTH
             if result.terminated or result.truncated:
                 lap = result.lap_finished
                 break

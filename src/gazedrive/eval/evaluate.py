@@ -14,7 +14,7 @@ five trained runs per seed) and writes ``eval/results.json`` and ``eval/samples.
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -44,11 +44,35 @@ PAPER_TABLE1 = {"Model1": 0.01369, "Model2": 0.01145, "Model3": 0.034}
 
 @dataclass(frozen=True)
 class EvaluateConfig(StageConfig):
-    closed_loop_tracks: int = 5
-    closed_loop_steps: int = 1000
-    workers: int = 2
-    saliency_stride: int = 5  # score every n-th test frame: neighbours are near-copies
-    samples: int = 4  # frames kept for the report's attention figure
+    closed_loop_tracks: int = field(
+        default=5, metadata={"help": "held-out tracks driven in closed loop", "positive": True}
+    )
+    closed_loop_steps: int = field(
+        default=1000, metadata={"help": "step limit per closed-loop drive", "positive": True}
+    )
+    driving_tracks: int = field(
+        default=20,
+        metadata={
+            "help": "held-out tracks for the driving section's drivers (speed + DAgger) and "
+            "the oracle; the paper's drivers drive the first closed-loop-tracks of them",
+            "positive": True,
+        },
+    )
+    workers: int = field(
+        default=2, metadata={"help": "parallel closed-loop processes", "positive": True}
+    )
+    saliency_stride: int = field(
+        default=5,
+        metadata={
+            "help": "score every n-th held-out frame for saliency metrics (neighbours are "
+            "near-copies)",
+            "positive": True,
+        },
+    )
+    samples: int = field(
+        default=4,
+        metadata={"help": "held-out frames kept for the report's attention figure"},
+    )
 
 
 def discover_runs(runs_root: Path) -> dict[int, dict[str, Path]]:
@@ -131,20 +155,29 @@ def saliency(
 def closed_loop(
     runs: dict[int, dict[str, Path]], config: EvaluateConfig, camera: str, frame_size: int
 ) -> dict:
-    """Every driver (and the oracle) on the held-out tracks, seeing ``camera``'s frames."""
-    seeds = held_out_seeds(config.closed_loop_tracks)
+    """Every driver (and the oracle) on held-out tracks, seeing ``camera``'s frames: the
+    paper's drivers on ``closed_loop_tracks`` of them, the driving section's drivers (and
+    the oracle) on ``driving_tracks`` (20 by default: a lap score needs many tracks)."""
+    driving = any(folder in r for r in runs.values() for folder in DRIVING.values())
+    n_oracle = max(config.closed_loop_tracks, config.driving_tracks if driving else 0)
+    seeds = held_out_seeds(n_oracle)
     steps, workers = config.closed_loop_steps, config.workers
     view = {"camera": camera, "frame_size": frame_size}
     out = {"track_seeds": seeds, "max_steps": steps, "drivers": {}, **view}
     oracle = evaluate_closed_loop(None, seeds, steps, workers, desc="closed loop Oracle", **view)
-    out["drivers"]["Oracle"] = {"per_seed": [{"seed": None, **_mean(oracle)}], "drives": oracle}
+    out["drivers"]["Oracle"] = {
+        "per_seed": [{"seed": None, **_mean(oracle)}],
+        "drives": oracle,
+        "tracks": len(seeds),
+    }
     for name, folder in {**DRIVERS, **DRIVING}.items():
+        tracks = seeds[: config.driving_tracks if name in DRIVING else config.closed_loop_tracks]
         per_seed = []
         for seed, r in sorted(runs.items()):
             if folder in r:
                 drives = evaluate_closed_loop(
                     Pipeline.from_run(r[folder]).act,
-                    seeds,
+                    tracks,
                     steps,
                     workers,
                     desc=f"closed loop {name} seed {seed}",
@@ -153,7 +186,11 @@ def closed_loop(
                 per_seed.append({"seed": seed, **_mean(drives), "drives": drives})
         if per_seed:
             keys = ("reward", "lap_fraction", "off_road_fraction", "laps_finished")
-            out["drivers"][name] = {"per_seed": per_seed, "ci": _ci_rows(per_seed, keys)}
+            out["drivers"][name] = {
+                "per_seed": per_seed,
+                "ci": _ci_rows(per_seed, keys),
+                "tracks": len(tracks),
+            }
     return out
 
 

@@ -2,11 +2,13 @@
 
 Ground truth per frame: the eq. 1 map made from the synced gaze point (the continuous map
 for CC, KLD and SIM) and the gaze pixel itself (the fixation for NSS and AUC-Judd). Frames
-without valid gaze are left out. Predictions are compared at the frame's resolution:
-RoadSal's 48×48 map is normalised and upsampled exactly as Model2 uses it, Net1's map is
-already full size. Baselines: a uniform map (no information), a centre prior (an isotropic
-Gaussian at the frame centre, σ = W/4) and the mean ground-truth map of the training frames
-(the dataset's own central bias).
+without valid gaze are left out. The models see the frames as training and the Pipeline
+give them (HUD masked, resized to 96×96), whatever the dataset's frame size; predictions are
+compared at the frame's resolution: RoadSal's 48×48 map is normalised and upsampled as
+Model2 uses it, Net1's logits are upsampled and squashed as Model3 uses them, both to H×W.
+Baselines: a uniform map (no information), a centre prior (an isotropic Gaussian at the
+frame centre, σ = W/4) and the mean ground-truth map of the training frames (the dataset's
+own central bias).
 """
 
 from __future__ import annotations
@@ -18,31 +20,40 @@ import numpy as np
 import torch
 
 from gazedrive.data.datasets import SalmapsReader
+from gazedrive.data.frames import frames_to_input, model_frames
 from gazedrive.data.store import DatasetReader
+from gazedrive.errors import GazedriveError
 from gazedrive.eval.salmetrics import METRICS, all_metrics
+from gazedrive.models.attention import attention_map, low_res_attention
+from gazedrive.models.autotasksal import Net1
 from gazedrive.models.io import WEIGHTS_FILE, load_model
-from gazedrive.models.pipeline import roadsal_attention
 from gazedrive.models.roadsal import RoadSal
 
 
 def attention_maps(
     run: str | Path, frames: np.ndarray, hud_rows: int, batch_size: int = 256
 ) -> np.ndarray:
-    """(N, H, W) attention in [0, 1] of a RoadSal or Net1 run for uint8 frames (N, H, W, 3)."""
-    model = load_model(Path(run) / WEIGHTS_FILE).eval()
-    height, width = frames.shape[1:3]
-    keep = torch.ones(1, 1, height, 1)
-    if hud_rows:
-        keep[..., height - hud_rows :, :] = 0.0
+    """(N, H, W) attention in [0, 1] of a RoadSal or Net1 run for uint8 frames (N, H, W, 3).
+
+    The model sees what training and the Pipeline give it (HUD rows zeroed, resized to
+    96×96, ÷255: :func:`gazedrive.data.frames.model_frames`); its map is then brought to the
+    frame's own H×W, where the ground truth lives, the way the drivers use it
+    (:func:`gazedrive.models.attention.attention_map`).
+    """
+    path = Path(run) / WEIGHTS_FILE
+    model = load_model(path).eval()
+    if not isinstance(model, RoadSal | Net1):
+        raise GazedriveError(f"{path}: holds a {type(model).__name__}, expected RoadSal or Net1")
+    kind = "roadsal" if isinstance(model, RoadSal) else "autotasksal"
+    size = tuple(frames.shape[1:3])
     out = []
     with torch.inference_mode():
         for start in range(0, len(frames), batch_size):
-            x = torch.from_numpy(frames[start : start + batch_size]).permute(0, 3, 1, 2).float()
-            x = x * keep / 255.0
-            y = model(x)
-            if isinstance(model, RoadSal):
-                y = roadsal_attention(y, (height, width))
-            out.append(y[:, 0].float().numpy())
+            x = frames_to_input(model_frames(frames[start : start + batch_size], hud_rows))
+            low = low_res_attention(kind, model, x)
+            out.append(attention_map(kind, low, size)[:, 0].float().numpy())
+    if not out:
+        return np.zeros((0, *size), dtype=np.float32)
     return np.concatenate(out)
 
 

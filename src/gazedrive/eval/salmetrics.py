@@ -8,13 +8,23 @@ saliency models?" (TPAMI 2018) and the conventions of pysaliency:
 - **KLD**: KL(ground truth ‖ prediction) of the maps made into densities, with the MIT
   benchmark's regulariser ε = 2.2204e-16: Σ Q · log(ε + Q / (P + ε)).
 - **SIM**: Σ min(P, Q) of the two densities (histogram intersection).
-- **AUC-Judd**: ROC area with thresholds at the saliency values of the fixated pixels; the
-  true-positive rate is the fraction of fixations above threshold, the false-positive rate
-  the fraction of non-fixated pixels above it.
+- **AUC-Judd**: ROC area with thresholds at the saliency values of the fixations; the
+  true-positive rate is the fraction of fixations at or above a threshold, the
+  false-positive rate the fraction of non-fixated pixels at or above it. Ties are counted
+  exactly as pysaliency counts them (``general_roc`` with ``judd=1``, i.e.
+  ``AUC_Judd(..., jitter=False)``): every pixel sharing a threshold's value is above it at
+  once, so a block of equal values (the exact zeros far from a Gaussian map's peak) is
+  crossed by one straight ROC segment, and a fixation on a constant region scores like
+  chance rather than near 0. The MIT code and pysaliency's default add 1e-7 noise instead,
+  which breaks ties at random (a different value for every seed).
+  Duplicate fixations (two or more on one pixel): by default each counts, as in pysaliency
+  and as our NSS counts them; ``unique=True`` counts each fixated pixel once, as the MIT
+  benchmark's binary fixation maps do. The negatives are the non-fixated pixels either way.
 
 Maps are 2-D arrays; fixations are integer (row, column) pairs. Degenerate inputs get a
 defined value where the metric has an honest one (a constant prediction carries no
-information: NSS 0, CC 0, AUC 0.5) and an error where it has none (no fixations).
+information: NSS 0, CC 0, AUC 0.5, which the exact tie count gives by itself) and an error
+where it has none (no fixations).
 """
 
 from __future__ import annotations
@@ -94,22 +104,20 @@ def sim(prediction: np.ndarray, ground_truth: np.ndarray) -> float:
     return float(np.minimum(p, q).sum())
 
 
-def auc_judd(prediction: np.ndarray, fixations: np.ndarray) -> float:
+def auc_judd(prediction: np.ndarray, fixations: np.ndarray, unique: bool = False) -> float:
+    """AUC-Judd of a map at fixations (row, col); ``unique`` counts each pixel once."""
     prediction = _check_map("prediction", prediction)
     fix = _check_fixations(fixations, prediction.shape)
     fixated = np.zeros(prediction.shape, dtype=bool)
     fixated[fix[:, 0], fix[:, 1]] = True
-    n_fix, n_other = int(fixated.sum()), int((~fixated).sum())
-    if n_other == 0:
+    negatives = np.sort(prediction[~fixated])
+    if negatives.size == 0:
         raise ValueError("every pixel is fixated: AUC has no negatives")
-    if prediction.std() == 0:
-        return 0.5
-    thresholds = np.sort(prediction[fixated])[::-1]
-    values = np.sort(prediction.ravel())
-    # Pixels at or above each threshold, counted with one binary search each.
-    above_all = values.size - np.searchsorted(values, thresholds, side="left")
-    tp = np.arange(1, n_fix + 1) / n_fix
-    fp = (above_all - np.arange(1, n_fix + 1)) / n_other
+    positives = np.sort(prediction[fixated] if unique else prediction[fix[:, 0], fix[:, 1]])
+    thresholds = positives[::-1]
+    # Values at or above each threshold, ties included, with one binary search each.
+    tp = (positives.size - np.searchsorted(positives, thresholds, side="left")) / positives.size
+    fp = (negatives.size - np.searchsorted(negatives, thresholds, side="left")) / negatives.size
     tp = np.concatenate([[0.0], tp, [1.0]])
     fp = np.concatenate([[0.0], fp, [1.0]])
     return float(np.trapezoid(tp, fp))

@@ -1,9 +1,15 @@
-"""Means with 95 % bootstrap confidence intervals, and paired differences between models.
+"""Means with 95 % confidence intervals, and paired differences between models.
 
 Seeds are the unit of replication: each trained seed of a model gives one number, and the
 interval says how much that number moves between seeds. Paired differences compare models
 trained with the same seed (same data order, same initialisation stream), which removes the
 seed-to-seed variation the two share.
+
+Paired differences use Student's t interval, ``mean ± t(0.975, n−1)·s/√n``: with the 3–5
+seeds a study can afford, a percentile bootstrap has only a handful of distinct resamples
+and comes out too narrow (at n = 3 it cannot be wider than the range of the values, where
+the t interval is ±4.3 standard errors), so "the interval excludes 0" would be claimed too
+often. Means of one model keep the percentile bootstrap (they are described, not tested).
 """
 
 from __future__ import annotations
@@ -49,9 +55,28 @@ def bootstrap_ci(
     return Interval(mean, float(low), float(high), int(values.size))
 
 
-def paired_difference(a: np.ndarray, b: np.ndarray, **kw) -> Interval:
-    """Interval of mean(a - b) over pairs (same seed): negative means ``a`` is lower."""
+def t_interval(values: np.ndarray, confidence: float = 0.95) -> Interval:
+    """Student's t interval of the mean. One value gives a zero-width interval (n = 1)."""
+    from scipy.stats import t
+
+    values = np.asarray(values, dtype=np.float64).ravel()
+    if values.size == 0:
+        raise ValueError("t_interval needs at least one value")
+    if not np.all(np.isfinite(values)):
+        raise ValueError("t_interval got NaN or infinite values")
+    if not 0 < confidence < 1:
+        raise ValueError(f"confidence must be in (0, 1), got {confidence}")
+    mean = float(values.mean())
+    if values.size == 1:
+        return Interval(mean, mean, mean, 1)
+    half = float(t.ppf((1 + confidence) / 2, values.size - 1)) * values.std(ddof=1)
+    half /= np.sqrt(values.size)
+    return Interval(mean, mean - half, mean + half, int(values.size))
+
+
+def paired_difference(a: np.ndarray, b: np.ndarray, confidence: float = 0.95) -> Interval:
+    """t interval of mean(a - b) over pairs (same seed): negative means ``a`` is lower."""
     a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
     if a.shape != b.shape:
         raise ValueError(f"paired values need the same shape, got {a.shape} and {b.shape}")
-    return bootstrap_ci(a - b, **kw)
+    return t_interval(a - b, confidence)

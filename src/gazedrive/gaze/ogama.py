@@ -7,7 +7,12 @@ relative to its trial's start (``TrialStartTime`` + ``EventTime``: OGAMA's Trial
 "with respect to the trial's starting time"); ``event_time="absolute"`` reads it as is.
 
 - Text export: ``#`` comment lines, a header row (tab- or ``;``-separated, ending with the
-  separator), then rows; event rows have empty gaze fields. Decimal commas are accepted.
+  separator), then rows; event rows have empty gaze fields. Numbers are read as OGAMA
+  writes them (.NET "N4"/"N2" in the exporting machine's culture, group separators
+  included): en-US ``1,121.2315`` or de-DE ``1.121,2315``. The culture is decided from all
+  the numbers of the file together; a file mixing both, or one whose numbers could be
+  either (every one like ``1,234``), is refused. Times must lie within ±1e13 ms, positions
+  and pupil sizes within ±100,000, TrialSequence must be a whole number in 0..2³¹−1.
 - Project database (SQLite): samples in ``<Subject>Rawdata``, trials in ``Trials``, events in
   ``TrialEvents`` (the schema of OGAMA's empty OgamaDatabaseTemplate.db).
 
@@ -19,6 +24,7 @@ one episode's stream. Every input is checked in full before any file is written.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -44,7 +50,7 @@ class OgamaImportConfig(StageConfig):
 
     def __post_init__(self) -> None:
         rect = tuple(float(v) for v in self.frame_rect)
-        if len(rect) != 4 or rect[2] <= 0 or rect[3] <= 0:
+        if len(rect) != 4 or not all(math.isfinite(v) for v in rect) or min(rect[2:]) <= 0:
             raise ValueError(
                 f"frame_rect must be LEFT,TOP,WIDTH,HEIGHT with WIDTH, HEIGHT > 0, got {rect}"
             )
@@ -89,6 +95,10 @@ def to_stream(
         hit = ev[down & (keys.str.lower() == key.lower())]
         if len(hit):
             t = float(hit["time_ms"].iloc[0])
+            if not math.isfinite(t):  # an event row whose EventTime was left empty
+                raise GazedriveError(
+                    f"{rec.where}, {hit['label'].iloc[0]}: key {key} has no EventTime"
+                )
             if config.event_time == "trial":
                 if not np.isfinite(rec.start_ms):
                     raise GazedriveError(

@@ -6,9 +6,12 @@ module only parses, and names the file, line or row and the column of anything m
 
 from __future__ import annotations
 
+import re
 import sqlite3
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -48,19 +51,198 @@ class OgamaRecording:
     trial_name: str = ""
 
 
-def numbers(values, column: str, labels, where: str) -> np.ndarray:
-    """Parse a column of numbers (empty → NaN); name the first bad value's line or row."""
-    raw = pd.Series(values, dtype=object)
-    text = raw.map(lambda v: v.strip().replace(",", ".") if isinstance(v, str) else v)
-    empty = text.isna() | (text == "")
-    parsed = pd.to_numeric(text.where(~empty, None), errors="coerce").to_numpy(np.float64)
-    bad = np.flatnonzero(~empty.to_numpy() & np.isnan(parsed))
-    if len(bad):
-        i = int(bad[0])
+# OGAMA writes numbers with .NET's "N4"/"N2" format in the exporting machine's culture, so
+# group separators appear (1,121.2315 in en-US, 1.121,2315 in de-DE). A file is exported in
+# one culture: it is decided from all its numbers together, never per value.
+CULTURES = {"en-US": (",", "."), "de-DE": (".", ",")}  # culture: (group, decimal) separator
+NAN_SYMBOLS = frozenset({"nan", "n. def."})  # .NET's NaN in en-US / older de-DE
+MAX_MS = 1e13  # |time| in ms: 300 years; beyond that float64 loses sub-ms resolution
+MAX_PX = 1e5  # |screen position| or pupil size: no screen is 100,000 px wide
+
+
+@dataclass(frozen=True)
+class Field:
+    """What a numeric column may hold: its bounds, whether NaN means 'no value'."""
+
+    low: float
+    high: float
+    expected: str
+    whole: bool = False
+    nan_is_missing: bool = False
+
+
+_TIME = Field(-MAX_MS, MAX_MS, f"a time in ms within ±{MAX_MS:.0e}")
+_PIXELS = Field(-MAX_PX, MAX_PX, f"screen pixels within ±{MAX_PX:.0f}", nan_is_missing=True)
+_PUPIL = Field(-MAX_PX, MAX_PX, f"a pupil size within ±{MAX_PX:.0f}", nan_is_missing=True)
+FIELDS = {
+    "TrialSequence": Field(0, 2**31 - 1, "a whole trial number in 0..2147483647", whole=True),
+    "TrialStartTime": _TIME,
+    "Time": _TIME,
+    "EventTime": _TIME,
+    "PupilDiaX": _PUPIL,
+    "PupilDiaY": _PUPIL,
+    "GazePosX": _PIXELS,
+    "GazePosY": _PIXELS,
+}
+EXPECTED_FORMAT = "expected a number such as 1,121.2315 (en-US) or 1.121,2315 (de-DE)"
+
+
+def _grammar(group: str, decimal: str) -> re.Pattern[str]:
+    """Numbers .NET writes in a culture: grouped (N format) or plain (G/R, maybe exponent).
+    ASCII digits only: Python's float() would also take other scripts' digits."""
+    g, d = re.escape(group), re.escape(decimal)
+    grouped = rf"[0-9]{{1,3}}(?:{g}[0-9]{{3}})+(?:{d}[0-9]+)?"
+    plain = rf"(?:[0-9]+(?:{d}[0-9]+)?|{d}[0-9]+)(?:[eE][+-]?[0-9]+)?"
+    return re.compile(rf"[+-]?(?:{grouped}|{plain})")
+
+
+GRAMMARS = {name: _grammar(*seps) for name, seps in CULTURES.items()}
+
+
+def _read_all(tokens: pd.Series, culture: str) -> np.ndarray:
+    """Values of text ``tokens`` in ``culture``; NaN where that culture cannot have written
+    one (1e999 parses, to inf: the range check names it)."""
+    out = np.full(len(tokens), np.nan)
+    ok = tokens.str.fullmatch(GRAMMARS[culture].pattern).fillna(False).to_numpy(bool)
+    group, decimal = CULTURES[culture]
+    plain = tokens[ok].str.replace(group, "", regex=False).str.replace(decimal, ".", regex=False)
+    out[ok] = plain.map(float).to_numpy(np.float64)
+    return out
+
+
+@dataclass
+class _Column:
+    """One numeric column: its text tokens and their values under each culture."""
+
+    name: str
+    tokens: np.ndarray  # object: stripped text, "" where empty or given as a number
+    given: np.ndarray  # float64: values stored as numbers (databases), NaN elsewhere
+    missing: np.ndarray  # bool: no value (empty, NULL, or a NaN symbol where allowed)
+    reads: dict[str, np.ndarray]  # culture → float64 value, NaN if unreadable
+
+    @property
+    def text(self) -> np.ndarray:
+        return (self.tokens != "") & ~self.missing
+
+    def readable(self, culture: str) -> np.ndarray:
+        return ~np.isnan(self.reads[culture])
+
+
+def _column(name: str, values: Sequence[Any]) -> _Column:
+    series = pd.Series(values, dtype=object)
+    if pd.api.types.infer_dtype(series, skipna=False) in ("string", "empty"):  # text: fast
+        tokens = series.str.strip().to_numpy(object)
+        given = np.full(len(tokens), np.nan)
+    else:
+        tokens, given = _mixed(values)
+    codes, unique = pd.factorize(pd.Series(tokens, dtype=object))
+    unique = pd.Series(unique, dtype=object)  # each distinct token is parsed once
+    reads = {c: _read_all(unique, c)[codes] for c in CULTURES}
+    is_nan = unique.str.lower().isin(NAN_SYMBOLS).to_numpy(bool)[codes]
+    missing = ((tokens == "") & np.isnan(given)) | (is_nan & FIELDS[name].nan_is_missing)
+    return _Column(name, tokens, given, missing, reads)
+
+
+def _mixed(values: Sequence[Any]) -> tuple[np.ndarray, np.ndarray]:
+    """Database values: text tokens, and the values SQLite stored as numbers."""
+    tokens = np.empty(len(values), dtype=object)
+    given = np.full(len(values), np.nan)
+    for i, v in enumerate(values):
+        if isinstance(v, str):
+            tokens[i] = v.strip()
+        elif isinstance(v, int | float) and not isinstance(v, bool):
+            tokens[i], given[i] = "", float(v)
+        else:  # None (SQL NULL) is empty; anything else keeps its repr to be refused
+            tokens[i] = "" if v is None else repr(v)
+    return tokens, given
+
+
+def _first(columns: list[_Column], test) -> tuple[int, _Column] | None:
+    """The earliest row (and its column) whose text number passes ``test``, across columns."""
+    hits = []
+    for c in columns:
+        mask = c.text & test(c)
+        if mask.any():
+            hits.append((int(np.argmax(mask)), c))
+    return min(hits, key=lambda h: h[0]) if hits else None
+
+
+def decide_culture(columns: list[_Column], labels: Sequence[str], where: str) -> str:
+    """The one culture every text number of ``columns`` can have been written in."""
+    bad = _first(columns, lambda c: ~c.readable("en-US") & ~c.readable("de-DE"))
+    if bad:
+        i, c = bad
         raise GazedriveError(
-            f"{where}, {labels[i]}: column {column}: {raw.iloc[i]!r} is not a number"
+            f"{where}, {labels[i]}: column {c.name}: {c.tokens[i]!r} is not a number "
+            f"({EXPECTED_FORMAT})"
         )
-    return parsed
+    misfit = {name: _first(columns, lambda c, n=name: ~c.readable(n)) for name in CULTURES}
+    fitting = [name for name, hit in misfit.items() if hit is None]
+    if len(fitting) == 1:
+        return fitting[0]
+    if fitting:  # both read every number: fine unless some number means different values
+        both = _first(columns, lambda c: c.reads["en-US"] != c.reads["de-DE"])
+        if both:
+            i, c = both
+            raise GazedriveError(
+                f"{where}, {labels[i]}: column {c.name}: {c.tokens[i]!r} is "
+                f"{c.reads['en-US'][i]:g} in en-US but {c.reads['de-DE'][i]:g} in de-DE, and "
+                "no number in the file tells which culture exported it; expected at least "
+                "one number with decimals (as OGAMA's N4 format writes them)"
+            )
+        return "en-US"
+    # Neither fits: one number only de-DE can have written, another only en-US.
+    order = {id(c): k for k, c in enumerate(columns)}  # same line: in column order
+    seen = sorted(
+        [(*misfit["en-US"], "de-DE (1.234,5)"), (*misfit["de-DE"], "en-US (1,234.5)")],
+        key=lambda h: (h[0], order[id(h[1])]),
+    )
+    said = [f"{labels[i]}, column {c.name}: {c.tokens[i]!r} is {kind}" for i, c, kind in seen]
+    raise GazedriveError(
+        f"{where}: numbers in two cultures: {said[0]} but {said[1]}; expected one culture "
+        "in the whole file"
+    )
+
+
+def _values(column: _Column, culture: str, labels: Sequence[str], where: str) -> np.ndarray:
+    """Final values of a column (NaN where missing), each checked against its field."""
+    field = FIELDS[column.name]
+    values = np.where(column.text, column.reads[culture], column.given)
+    values[column.missing] = np.nan
+    with np.errstate(invalid="ignore"):
+        outside = ~column.missing & ~((values >= field.low) & (values <= field.high))
+        # NaN % 1 is NaN, not 0: missing values are masked out first
+        fraction = ~column.missing & ~outside & (values % 1 != 0) & field.whole
+    for bad, what in ((outside, "outside the valid range"), (fraction, "not a whole number")):
+        if bad.any():
+            i = int(np.argmax(bad))
+            shown = column.tokens[i] or f"{column.given[i]:g}"
+            raise GazedriveError(
+                f"{where}, {labels[i]}: column {column.name}: {shown!r} is {what} "
+                f"(expected {field.expected})"
+            )
+    return values
+
+
+def parse_numbers(
+    columns: dict[str, Sequence[Any]], labels: Sequence[str], where: str
+) -> dict[str, np.ndarray]:
+    """Parse numeric columns (names of :data:`FIELDS`) of one file or table together.
+
+    Empty fields (and a NaN symbol where a field allows it) become NaN. Text numbers may
+    carry group separators; their culture (en-US or de-DE) is decided from all the text
+    numbers at once. Values stored as numbers (SQLite) are taken as they are. Anything
+    unreadable, in two cultures, ambiguous, non-finite or out of range raises a
+    GazedriveError naming ``where``, the line or row (``labels``) and the column.
+    """
+    parsed = [_column(name, values) for name, values in columns.items()]
+    culture = decide_culture(parsed, labels, where)
+    return {c.name: _values(c, culture, labels, where) for c in parsed}
+
+
+def numbers(values: Sequence[Any], column: str, labels: Sequence[str], where: str) -> np.ndarray:
+    """One numeric column on its own (a database column): see :func:`parse_numbers`."""
+    return parse_numbers({column: values}, labels, where)[column]
 
 
 def read_text(path: Path) -> list[OgamaRecording]:
@@ -113,7 +295,8 @@ def read_text(path: Path) -> list[OgamaRecording]:
             for a, b in zip(col["GazePosX"], col["GazePosY"], strict=True)
         ]
     )
-    time = numbers(col["Time"], "Time", labels, where)
+    num = parse_numbers({c: col[c] for c in FIELDS}, labels, where)
+    time = num["Time"]
     sample = gaze_given | (~event & ~np.isnan(time))
     stray = np.flatnonzero(~sample & ~event)
     if len(stray):
@@ -126,17 +309,17 @@ def read_text(path: Path) -> list[OgamaRecording]:
     frame = pd.DataFrame(
         {
             "subject": [s.strip() for s in col["SubjectName"]],
-            "trial": numbers(col["TrialSequence"], "TrialSequence", labels, where),
-            "start": numbers(col["TrialStartTime"], "TrialStartTime", labels, where),
+            "trial": num["TrialSequence"],
+            "start": num["TrialStartTime"],
             "time": time,
             "sample": sample,
             "event": event,
             "label": labels,
-            "gx": numbers(col["GazePosX"], "GazePosX", labels, where),
-            "gy": numbers(col["GazePosY"], "GazePosY", labels, where),
-            "px": numbers(col["PupilDiaX"], "PupilDiaX", labels, where),
-            "py": numbers(col["PupilDiaY"], "PupilDiaY", labels, where),
-            "etime": np.where(event, numbers(col["EventTime"], "EventTime", labels, where), np.nan),
+            "gx": num["GazePosX"],
+            "gy": num["GazePosY"],
+            "px": num["PupilDiaX"],
+            "py": num["PupilDiaY"],
+            "etime": np.where(event, num["EventTime"], np.nan),
             "etype": [s.strip() for s in col["EventType"]],
             "etask": [s.strip() for s in col["EventTask"]],
             "eparam": [s.strip() for s in col["EventParam"]],
@@ -192,7 +375,9 @@ def read_database(path: Path, subject: str = "") -> list[OgamaRecording]:
         for required in ("Subjects", "Trials", "TrialEvents"):
             if required.lower() not in tables:
                 raise GazedriveError(f"{path}: not an OGAMA project database (no table {required})")
-        subjects = [s for (s,) in con.execute("select SubjectName from Subjects order by ID")]
+        subjects = [
+            _text(s) for (s,) in con.execute("select SubjectName from Subjects order by ID")
+        ]
         subject = choose_subject(subject, subjects, str(path))
         table = tables.get(f"{subject}rawdata".lower())
         if table is None:
@@ -210,7 +395,7 @@ def read_database(path: Path, subject: str = "") -> list[OgamaRecording]:
             (subject,),
         ).fetchall()
         trials = con.execute(
-            "select TrialSequence, TrialID, TrialName, TrialStartTime from Trials "
+            "select ID, TrialSequence, TrialID, TrialName, TrialStartTime from Trials "
             "where SubjectName = ?",
             (subject,),
         ).fetchall()
@@ -230,8 +415,14 @@ def read_database(path: Path, subject: str = "") -> list[OgamaRecording]:
     labels = [f"row ID {i}" for i in cols[0]]
     names = ("TrialSequence", "Time", "PupilDiaX", "PupilDiaY", "GazePosX", "GazePosY")
     v = {n: numbers(cols[k + 1], n, labels, where) for k, n in enumerate(names)}
-    trial_info = {int(t): (tid, name or "", start) for t, tid, name, start in trials}
+    for name, what in (("TrialSequence", "empty TrialSequence"), ("Time", "sample without a Time")):
+        empty = np.flatnonzero(np.isnan(v[name]))
+        if len(empty):
+            raise GazedriveError(f"{where}, {labels[empty[0]]}: {what}")
+    trial_info = _trials(trials, path)
     ev = pd.DataFrame(events, columns=["id", "trial", "time_ms", "type", "task", "param"])
+    for column in ("type", "task", "param"):  # SQLite may hand back NULLs, numbers, blobs
+        ev[column] = ev[column].map(_text).astype(object)
     ev_labels = [f"TrialEvents row ID {i}" for i in ev["id"]]
     ev["time_ms"] = numbers(ev["time_ms"].to_list(), "EventTime", ev_labels, str(path))
     ev["label"] = ev_labels
@@ -240,8 +431,7 @@ def read_database(path: Path, subject: str = "") -> list[OgamaRecording]:
         mask = v["TrialSequence"] == trial
         idx = np.flatnonzero(mask)
         _check_order(v["Time"][idx], [labels[i] for i in idx], where)
-        tid, name, start = trial_info.get(int(trial), (None, "", None))
-        start_ms = numbers([start], "TrialStartTime", [f"Trials, trial {int(trial)}"], str(path))[0]
+        tid, name, start_ms = trial_info.get(int(trial), (None, "", np.nan))
         part = ev[ev["trial"] == trial]
         recordings.append(
             OgamaRecording(
@@ -258,6 +448,37 @@ def read_database(path: Path, subject: str = "") -> list[OgamaRecording]:
             )
         )
     return recordings
+
+
+def _text(value: Any) -> str:
+    """A database value as text: NULL → "", a blob decoded leniently."""
+    if value is None:
+        return ""
+    if isinstance(value, bytes):
+        return value.decode("utf-8", errors="replace")
+    return str(value)
+
+
+def _trials(rows: list[tuple], path: Path) -> dict[int, tuple[int | None, str, float]]:
+    """Trials table rows → TrialSequence: (TrialID, TrialName, TrialStartTime in ms)."""
+    if not rows:
+        return {}
+    ids, seqs, tids, names, starts = zip(*rows, strict=True)
+    labels = [f"row ID {i}" for i in ids]
+    num = parse_numbers(
+        {"TrialSequence": seqs, "TrialStartTime": starts}, labels, f"{path}, table Trials"
+    )
+    return {
+        int(seq): (
+            tid if isinstance(tid, int) and not isinstance(tid, bool) else None,
+            _text(name),
+            start,
+        )
+        for seq, tid, name, start in zip(
+            num["TrialSequence"], tids, names, num["TrialStartTime"], strict=True
+        )
+        if not np.isnan(seq)
+    }
 
 
 def choose_subject(subject: str, subjects: list[str], where: str) -> str:

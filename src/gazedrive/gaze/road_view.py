@@ -4,13 +4,14 @@ For every frame of an episode: centre-line points every world unit ahead of the 
 into the picture (through the dataset's own camera, top-down or hood), the last visible one,
 whether a bend is coming, and the tangent point of its inner edge (the point of the inner
 kerb the line of sight grazes; Land & Lee 1994). :meth:`RoadView.target` turns a fixation
-kind and distance into a pixel.
+kind and distance into a pixel. The model's few settings it needs come as arguments
+(:func:`gazedrive.gaze.synthetic.road_view` passes them from a ``SynthGazeConfig``), so this
+module sits below the model and imports nothing of it.
 """
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -19,46 +20,59 @@ from gazedrive import constants as K
 from gazedrive.sim.base import Camera
 from gazedrive.sim.env import ROAD_HALF_WIDTH
 
-if TYPE_CHECKING:
-    from gazedrive.gaze.synthetic import SynthGazeConfig
-
 KINDS = ("path", "tangent", "near", "far")  # fixation targets, in the events' "kind" codes
 
 
 class RoadView:
-    """Per-frame road geometry in the picture: path points ahead, visibility, tangent points."""
+    """Per-frame road geometry in the picture: path points ahead, visibility, tangent points.
+
+    ``max_lookahead``: how far ahead the path is followed (world units); ``min_distance``:
+    the nearest point ahead a target may be; ``margin_px``: how far inside the picture the
+    last visible path point must be; ``tangent_inset``: how far inside the road edge the
+    tangent points lie (world units); ``bend_deg``: the heading change of the visible road
+    that makes it a bend.
+    """
 
     def __init__(
-        self, table: pd.DataFrame, track: np.ndarray, camera: Camera, config: SynthGazeConfig
+        self,
+        table: pd.DataFrame,
+        track: np.ndarray,
+        camera: Camera,
+        *,
+        max_lookahead: float,
+        min_distance: float,
+        margin_px: float,
+        tangent_inset: float,
+        bend_deg: float,
     ) -> None:
         self.step = 1.0  # world units between grid points ahead of the car
         pose = table[["x", "y", "heading"]].to_numpy(np.float64)
         zoom = table[K.ZOOM].to_numpy(np.float64) if K.ZOOM in table else None
         self.speed = table["speed"].to_numpy(np.float64)
-        centre = _path_ahead(track[:, -2:], pose, config.max_lookahead, self.step)  # (T,K,2)
+        centre = _path_ahead(track[:, -2:], pose, max_lookahead, self.step)  # (T,K,2)
         tangent = np.gradient(centre, axis=1)
         tangent /= np.maximum(np.linalg.norm(tangent, axis=-1, keepdims=True), 1e-9)
         left = np.stack([-tangent[..., 1], tangent[..., 0]], -1)
-        inset = ROAD_HALF_WIDTH - config.tangent_inset
+        inset = ROAD_HALF_WIDTH - tangent_inset
         grids = np.stack([centre, centre + inset * left, centre - inset * left], 1)  # (T,3,K,2)
         pix = np.empty_like(grids)
         for f in range(len(pose)):  # one projection call per frame keeps the camera generic
             z = {} if zoom is None else {"zoom": float(zoom[f])}
             pix[f] = camera.project(grids[f], pose[f, :2], float(pose[f, 2]), **z)
         self.pix = pix
-        inside = _inside(camera, pix[:, 0], config.margin_px)
-        self.k_min = round(config.min_distance / self.step)
+        inside = _inside(camera, pix[:, 0], margin_px)
+        self.k_min = round(min_distance / self.step)
         outside = ~inside
         outside[:, : self.k_min + 1] = False
         first_out = np.where(outside.any(1), outside.argmax(1), inside.shape[1])
         self.k_vis = np.maximum(first_out - 1, self.k_min)  # last visible grid index
-        self._tangent_points(pose, centre, left, tangent, config)
+        self._tangent_points(pose, centre, left, tangent, bend_deg)
 
-    def _tangent_points(self, pose, centre, left, tangent, config) -> None:
+    def _tangent_points(self, pose, centre, left, tangent, bend_deg: float) -> None:
         frames = np.arange(len(pose))
         heading = np.unwrap(np.arctan2(tangent[..., 1], tangent[..., 0]), axis=1)
         turn = heading[frames, self.k_vis] - heading[:, 0]
-        self.bend = np.abs(turn) >= math.radians(config.bend_deg)
+        self.bend = np.abs(turn) >= math.radians(bend_deg)
         side = np.where(turn > 0, 1.0, -1.0)  # +1: bend to the left, inner edge on the left
         edge = centre + ROAD_HALF_WIDTH * side[:, None, None] * left
         rel = edge - pose[:, None, :2]

@@ -32,6 +32,12 @@ from gazedrive.io import atomic_path
 # Column names of the stream file (kept here: only the gaze stage reads them).
 T_COL, X_COL, Y_COL, VALID_COL = "t", "x", "y", "valid"
 SOURCES = ("synthetic", "ogama-text", "ogama-db", "tobii", "mouse")
+# Bounds that keep garbage out while allowing any real recording: |time| up to ~3000 years
+# of seconds (float64 still resolves 10 µs there), gaze up to a million px off the frame.
+MAX_TIME_S = 1e11
+MAX_PIXELS = 1e6
+MAX_RATE_HZ = 1e5
+META_NAME = K.PARQUET_META_KEY.decode()  # the schema metadata key, for messages
 
 
 @dataclass
@@ -50,10 +56,13 @@ class GazeStream:
     def __post_init__(self) -> None:
         self.t = np.asarray(self.t, dtype=np.float64)
         self.valid = np.asarray(self.valid, dtype=bool)
-        # A sample without a finite position is not a gaze point, whatever its flag says.
-        x = np.asarray(self.x, dtype=np.float32)
-        y = np.asarray(self.y, dtype=np.float32)
-        self.valid = self.valid & np.isfinite(x) & np.isfinite(y)
+        # A sample without a position (NaN) is not a gaze point, whatever its flag says. An
+        # infinite or huge one stays valid (inf in float32) so that check() refuses it
+        # instead of letting garbage pass as a blink.
+        with np.errstate(over="ignore"):
+            x = np.asarray(self.x, dtype=np.float64).astype(np.float32)
+            y = np.asarray(self.y, dtype=np.float64).astype(np.float32)
+        self.valid = self.valid & ~np.isnan(x) & ~np.isnan(y)
         self.x = np.where(self.valid, x, np.float32(np.nan)).astype(np.float32)
         self.y = np.where(self.valid, y, np.float32(np.nan)).astype(np.float32)
         self.markers = {str(k): float(v) for k, v in self.markers.items()}
@@ -70,6 +79,18 @@ class GazeStream:
             raise GazedriveError(f"{where}: the gaze stream has no samples")
         if not np.all(np.isfinite(self.t)):
             raise GazedriveError(f"{where}: sample times must be finite numbers")
+        if np.abs(self.t).max() > MAX_TIME_S:
+            raise GazedriveError(
+                f"{where}: sample time {self.t[np.argmax(np.abs(self.t))]:g} s is outside "
+                f"±{MAX_TIME_S:g} s; expected seconds on the tracker clock"
+            )
+        far = self.valid & ~((np.abs(self.x) <= MAX_PIXELS) & (np.abs(self.y) <= MAX_PIXELS))
+        if far.any():
+            i = int(np.argmax(far))
+            raise GazedriveError(
+                f"{where}: sample {i} lies at ({self.x[i]:g}, {self.y[i]:g}), outside "
+                f"±{MAX_PIXELS:g} frame pixels; expected frame pixels"
+            )
         back = np.flatnonzero(np.diff(self.t) < 0)
         if len(back):
             i = int(back[0]) + 1
@@ -79,11 +100,16 @@ class GazeStream:
             )
         if self.source not in SOURCES:
             raise GazedriveError(f"{where}: source {self.source!r} is not one of {SOURCES}")
-        if not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
-            raise GazedriveError(f"{where}: rate_hz must be a positive number, got {self.rate_hz}")
+        if not (math.isfinite(self.rate_hz) and 0 < self.rate_hz <= MAX_RATE_HZ):
+            raise GazedriveError(
+                f"{where}: rate_hz must be a positive number up to {MAX_RATE_HZ:g}, "
+                f"got {self.rate_hz}"
+            )
         for name, value in self.markers.items():
-            if not math.isfinite(value):
-                raise GazedriveError(f"{where}: marker {name!r} has no finite time")
+            if not (math.isfinite(value) and abs(value) <= MAX_TIME_S):
+                raise GazedriveError(
+                    f"{where}: marker {name!r} has no finite time within ±{MAX_TIME_S:g} s"
+                )
 
     def metadata(self) -> dict[str, Any]:
         return {
@@ -126,25 +152,79 @@ def read_stream_file(path: str | Path) -> GazeStream:
         raise GazedriveError(f"{path}: no gaze stream for this episode")
     try:
         table = pq.read_table(path)
-        meta = json.loads((table.schema.metadata or {})[K.PARQUET_META_KEY])
-    except (pa.ArrowInvalid, OSError, KeyError, json.JSONDecodeError) as exc:
-        raise GazedriveError(f"{path}: not a readable gazedrive gaze stream ({exc})") from exc
-    missing = [c for c in (T_COL, X_COL, Y_COL, VALID_COL) if c not in table.column_names]
+        names = table.column_names  # decodes every name: a damaged one is refused here
+        raw = (table.schema.metadata or {}).get(K.PARQUET_META_KEY)
+        if raw is None:
+            raise GazedriveError(
+                f"{path}: not a readable gazedrive gaze stream (no {META_NAME!r} metadata)"
+            )
+        meta = json.loads(raw)
+    except (pa.ArrowException, OSError, ValueError, RecursionError) as exc:
+        # ValueError: json's decode errors and pyarrow's odd files; RecursionError: deep JSON
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise GazedriveError(f"{path}: not a readable gazedrive gaze stream ({reason})") from exc
+    if not isinstance(meta, dict):
+        raise GazedriveError(f"{path}: metadata {META_NAME!r} is not a JSON object")
+    missing = [c for c in (T_COL, X_COL, Y_COL, VALID_COL) if c not in names]
     if missing:
         raise GazedriveError(f"{path}: missing column(s) {', '.join(missing)}")
     extra = {k: v for k, v in meta.items() if k not in ("source", "rate_hz", "markers")}
     stream = GazeStream(
-        t=table[T_COL].to_numpy(zero_copy_only=False),
-        x=table[X_COL].to_numpy(zero_copy_only=False),
-        y=table[Y_COL].to_numpy(zero_copy_only=False),
-        valid=table[VALID_COL].to_numpy(zero_copy_only=False),
+        t=_numbers(table, T_COL, path),
+        x=_numbers(table, X_COL, path),
+        y=_numbers(table, Y_COL, path),
+        valid=_flags(table, path),
         source=str(meta.get("source", "")),
-        rate_hz=float(meta.get("rate_hz", float("nan"))),
-        markers=meta.get("markers", {}),
+        rate_hz=_number(meta.get("rate_hz"), "rate_hz", path),
+        markers=_markers(meta.get("markers", {}), path),
         extra=extra,
     )
     stream.check(str(path))
     return stream
+
+
+def _column(table: pa.Table, name: str, path: Path) -> pa.ChunkedArray:
+    if len(table.schema.get_all_field_indices(name)) != 1:
+        raise GazedriveError(f"{path}: column {name!r} appears more than once")
+    return table[name]
+
+
+def _numbers(table: pa.Table, name: str, path: Path) -> np.ndarray:
+    """A numeric column as float64, nulls → NaN; any other type is refused."""
+    column = _column(table, name, path)
+    if not (pa.types.is_integer(column.type) or pa.types.is_floating(column.type)):
+        raise GazedriveError(f"{path}: column {name!r} is {column.type}; expected numbers")
+    # Unsafe cast: an int beyond 2**53 becomes the nearest float, and check() judges it.
+    return column.cast(pa.float64(), safe=False).fill_null(np.nan).to_numpy()
+
+
+def _flags(table: pa.Table, path: Path) -> np.ndarray:
+    """The valid column as bool; a null (or 0) flag is not valid."""
+    column = _column(table, VALID_COL, path)
+    if not (pa.types.is_boolean(column.type) or pa.types.is_integer(column.type)):
+        raise GazedriveError(f"{path}: column 'valid' is {column.type}; expected booleans")
+    return column.cast(pa.bool_()).fill_null(False).to_numpy(zero_copy_only=False)
+
+
+def _shown(value: Any, limit: int = 60) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _number(value: Any, name: str, path: Path) -> float:
+    """A metadata number; JSON's unbounded integers beyond float range are refused too."""
+    if not isinstance(value, bool) and isinstance(value, int | float):
+        try:
+            return float(value)
+        except OverflowError:
+            pass
+    raise GazedriveError(f"{path}: metadata {name!r} is {_shown(value)}; expected a number")
+
+
+def _markers(value: Any, path: Path) -> dict[str, float]:
+    if not isinstance(value, dict):
+        raise GazedriveError(f"{path}: metadata 'markers' is {_shown(value)}; expected name → time")
+    return {str(k): _number(v, f"markers.{k}", path) for k, v in value.items()}
 
 
 def stream_episodes(root: str | Path) -> list[int]:

@@ -13,7 +13,13 @@
    paper's "previous four gaze points"). Unusable ones among them are dropped, not replaced
    by older ones, so the window never reaches back across a blink.
 5. Outliers: window samples farther than ``outlier_radius_frac`` × frame width (10 px of 227
-   in the paper) from the reference are dropped.
+   in the paper) from the reference are dropped. One exception, where the paper's rule would
+   keep the wrong sample: when the reference itself has no other usable window sample within
+   the radius while more than half of the window's usable samples lie within the radius of
+   the newest of the others, the reference is the lone outlier. It is dropped, and the
+   radius is measured from that newest other sample instead (so a one-sample glitch does
+   not replace four agreeing samples). A real saccade looks the same for one sample: the
+   frame then lags the jump by one sample, and the next frame follows it.
 6. Weighted mean with weights ``weight_decay**k`` for the k-th sample back (k = 0 is the
    reference): 1, 0.8, 0.64, 0.512, 0.41 by default. The paper says only that the reference
    weighs most and the others decay; these values are ours and configurable.
@@ -27,7 +33,7 @@ n_samples), ``config.json`` and ``clock.json`` (the fitted offset/drift per epis
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -43,25 +49,64 @@ from gazedrive.errors import GazedriveError
 from gazedrive.gaze.stream import GazeStream, read_stream, stream_episodes
 from gazedrive.io import atomic_path, write_json
 
+# A window reaches back in the stream; n_samples (int8) counts its samples, so 127 at most:
+# 2 s at 60 Hz, far past any fixation. It also keeps the (frames × window) arrays small.
+MAX_WINDOW = int(np.iinfo(np.int8).max)
+MAX_AGE_S = 3600.0  # a reference an hour old is no longer "the gaze at this frame"
+FRAMES_PER_BLOCK = 1 << 16  # ÷ window: frames synced at once, bounding memory
+
 
 @dataclass(frozen=True)
 class SyncConfig(StageConfig):
-    window: int = 5
-    weight_decay: float = 0.8
-    outlier_radius_frac: float = 10 / 227
-    max_age_s: float = 0.1
-    drop_off_frame: bool = True
-    max_drift_ppm: float = 20000.0  # 2 %: catches mismatched markers, tolerates key jitter
+    window: int = field(
+        default=5,
+        metadata={"help": "samples averaged per frame: the reference and the ones just before it"},
+    )
+    weight_decay: float = field(
+        default=0.8,
+        metadata={"help": "weight of the k-th sample back is decay**k (0.8: 1, .8, .64, ...)"},
+    )
+    outlier_radius_frac: float = field(
+        default=10 / 227,
+        metadata={
+            "help": "drop samples farther than this fraction of the frame width from the "
+            "reference (the paper's 10 px of 227)",
+            "metavar": "FRACTION",
+        },
+    )
+    max_age_s: float = field(
+        default=0.1, metadata={"help": "how old a frame's reference sample may be"}
+    )
+    drop_off_frame: bool = field(
+        default=True, metadata={"help": "drop samples that fall outside the frame"}
+    )
+    max_drift_ppm: float = field(
+        default=20000.0,
+        metadata={
+            "help": "largest clock drift the markers may imply, in ppm (2 %: catches "
+            "mismatched markers, tolerates key jitter)"
+        },
+    )
 
     def __post_init__(self) -> None:
-        if not isinstance(self.window, int) or self.window < 1:
-            raise ValueError(f"window must be a whole number ≥ 1, got {self.window}")
+        window = self.window
+        if isinstance(window, bool) or not isinstance(window, int) or not 1 <= window <= MAX_WINDOW:
+            raise ValueError(
+                f"window must be a whole number of samples in 1..{MAX_WINDOW}, got {window!r}"
+            )
         if not 0 < self.weight_decay <= 1:
             raise ValueError(f"weight_decay must be in (0, 1], got {self.weight_decay}")
-        if not self.outlier_radius_frac > 0:
-            raise ValueError(f"outlier_radius_frac must be > 0, got {self.outlier_radius_frac}")
-        if not self.max_age_s > 0:
-            raise ValueError(f"max_age_s must be > 0, got {self.max_age_s}")
+        if not (math.isfinite(self.outlier_radius_frac) and self.outlier_radius_frac > 0):
+            raise ValueError(
+                f"outlier_radius_frac must be a finite number > 0, got {self.outlier_radius_frac}"
+            )
+        if not (math.isfinite(self.max_age_s) and 0 < self.max_age_s <= MAX_AGE_S):
+            raise ValueError(
+                f"max_age_s must be a finite number of seconds in (0, {MAX_AGE_S:g}], "
+                f"got {self.max_age_s} (--max-age-ms {self.max_age_s * 1e3:g})"
+            )
+        if not (math.isfinite(self.max_drift_ppm) and self.max_drift_ppm > 0):
+            raise ValueError(f"max_drift_ppm must be a finite number > 0, got {self.max_drift_ppm}")
 
     @property
     def weights(self) -> np.ndarray:
@@ -121,7 +166,8 @@ def sync_points(
     config: SyncConfig,
     width: int,
 ) -> pd.DataFrame:
-    """One gaze point per frame; all times on the simulator clock. Vectorised, no loops."""
+    """One gaze point per frame; all times on the simulator clock. Vectorised, no loops
+    over frames (blocks of frames bound the memory of long windows)."""
     usable = np.asarray(usable, dtype=bool)
     frame_t = np.asarray(frame_t, dtype=np.float64)
     n_frames = len(frame_t)
@@ -132,29 +178,65 @@ def sync_points(
     has &= len(good) > 0
     if len(good):
         has &= frame_t - sample_t[ref] <= config.max_age_s
-    back = np.arange(config.window)
-    idx = ref[:, None] - back[None, :]  # (frames, window); column 0 is the reference
-    inside = idx >= 0
-    idx = np.maximum(idx, 0)
-    use = inside & usable[idx] & has[:, None]
-    xs, ys = x[idx].astype(np.float64), y[idx].astype(np.float64)
-    dist = np.hypot(xs - xs[:, :1], ys - ys[:, :1])
-    use &= np.where(use, dist, np.inf) <= config.outlier_radius_frac * width
-    w = np.where(use, config.weights[None, :], 0.0)
-    total = w.sum(1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        gx = (np.where(use, xs, 0.0) * w).sum(1) / total
-        gy = (np.where(use, ys, 0.0) * w).sum(1) / total
-    gx[~has], gy[~has] = np.nan, np.nan
+    gx, gy = np.full(n_frames, np.nan), np.full(n_frames, np.nan)
+    count = np.zeros(n_frames, dtype=np.int64)
+    block = max(1, FRAMES_PER_BLOCK // config.window)
+    for start in range(0, n_frames, block):
+        part = slice(start, start + block)
+        gx[part], gy[part], count[part] = _window_means(
+            ref[part], has[part], x, y, usable, config, config.outlier_radius_frac * width
+        )
     return pd.DataFrame(
         {
             K.FRAME_INDEX: np.arange(n_frames, dtype=np.int32),
             "x": gx.astype(np.float32),
             "y": gy.astype(np.float32),
             "valid": has,
-            "n_samples": use.sum(1).astype(np.int8),
+            "n_samples": count.astype(np.int8),
         }
     )
+
+
+def _window_means(
+    ref: np.ndarray,
+    has: np.ndarray,
+    x: np.ndarray,
+    y: np.ndarray,
+    usable: np.ndarray,
+    config: SyncConfig,
+    radius: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Weighted mean of each frame's window (steps 4-6): x, y (NaN without gaze), count."""
+    idx = ref[:, None] - np.arange(config.window)[None, :]  # (frames, window); 0 = reference
+    use = (idx >= 0) & has[:, None]
+    idx = np.maximum(idx, 0)
+    use &= usable[idx]
+    xs, ys = x[idx].astype(np.float64), y[idx].astype(np.float64)
+    use = _drop_outliers(xs, ys, use, radius)
+    w = np.where(use, config.weights[None, :], 0.0)
+    total = w.sum(1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        gx = (np.where(use, xs, 0.0) * w).sum(1) / total
+        gy = (np.where(use, ys, 0.0) * w).sum(1) / total
+    gx[~has], gy[~has] = np.nan, np.nan
+    return gx, gy, use.sum(1)
+
+
+def _drop_outliers(xs: np.ndarray, ys: np.ndarray, use: np.ndarray, radius: float) -> np.ndarray:
+    """Step 5: keep the window samples within ``radius`` of the reference, unless the
+    reference is the lone outlier; then keep those within it of the newest other sample."""
+    rows = np.arange(len(use))
+
+    def near(anchor: np.ndarray) -> np.ndarray:
+        dist = np.hypot(xs - xs[rows, anchor][:, None], ys - ys[rows, anchor][:, None])
+        return use & (np.where(use, dist, np.inf) <= radius)
+
+    by_reference = near(np.zeros(len(use), dtype=np.int64))
+    others = use.copy()
+    others[:, 0] = False
+    by_other = near(np.argmax(others, axis=1)) & others  # anchor: newest usable non-reference
+    lone = ~by_reference[:, 1:].any(1) & (2 * by_other.sum(1) > use.sum(1))
+    return np.where(lone[:, None], by_other, by_reference)
 
 
 def sync_episode(

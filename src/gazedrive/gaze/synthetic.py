@@ -79,7 +79,15 @@ from gazedrive.gaze.stream import GazeStream, refuse_existing, write_stream
 from gazedrive.sim.base import Camera
 from gazedrive.sim.view import camera_for
 
-__all__ = ["SynthGazeConfig", "camera_for", "synth_dataset", "synthesize"]
+__all__ = [
+    "SynthGazeConfig",
+    "camera_for",
+    "draw_fixations",
+    "min_jerk",
+    "road_view",
+    "synth_dataset",
+    "synthesize",
+]
 
 
 @dataclass(frozen=True)
@@ -136,7 +144,23 @@ class SynthGazeConfig(StageConfig):
             raise ValueError("jitter_ms must stay below a fifth of the sampling interval")
 
 
-def _draw_fixations(
+def road_view(
+    table: pd.DataFrame, track: np.ndarray, camera: Camera, config: SynthGazeConfig
+) -> RoadView:
+    """The road geometry of an episode (or of one frame) as the model's settings see it."""
+    return RoadView(
+        table,
+        track,
+        camera,
+        max_lookahead=config.max_lookahead,
+        min_distance=config.min_distance,
+        margin_px=config.margin_px,
+        tangent_inset=config.tangent_inset,
+        bend_deg=config.bend_deg,
+    )
+
+
+def draw_fixations(
     view: RoadView,
     frame_of,
     t0: float,
@@ -144,7 +168,12 @@ def _draw_fixations(
     config: SynthGazeConfig,
     rng: np.random.Generator,
 ) -> pd.DataFrame:
-    """Fixations and the saccades between them over [t0, t1] on the simulator clock."""
+    """Fixations and the saccades between them over [t0, t1] on the simulator clock.
+
+    One row per fixation: ``start``, ``end`` (seconds; the saccade before a fixation is the
+    gap since the previous one ended), ``kind`` (a code: an index into ``KINDS``) and
+    ``distance`` (world units ahead). ``frame_of`` maps a time to a row of ``view``.
+    """
     rows, t, prev_end = [], t0, None
     med = math.log(config.fixation_median_ms / 1e3)
     while t < t1:
@@ -175,7 +204,8 @@ def _draw_fixations(
     return pd.DataFrame(rows, columns=["start", "end", "kind", "distance"])
 
 
-def _min_jerk(tau: np.ndarray) -> np.ndarray:
+def min_jerk(tau: np.ndarray) -> np.ndarray:
+    """The minimum-jerk position profile: 0 at ``tau`` = 0, 1 at ``tau`` = 1."""
     return tau**3 * (10 - 15 * tau + 6 * tau**2)
 
 
@@ -192,14 +222,14 @@ def synthesize(
     if "start" not in markers or "end" not in markers:
         raise GazedriveError(f"episode {episode}: metadata has no sync_markers start/end")
     rng = np.random.default_rng([config.seed, episode])
-    view = RoadView(table, track, camera, config)
+    view = road_view(table, track, camera, config)
     times = table[K.TIMESTAMP].to_numpy(np.float64)
 
     def frame_of(t):
         return np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 1)
 
     t0, t1 = markers["start"] - config.lead_s, markers["end"] + config.tail_s
-    events = _draw_fixations(view, frame_of, t0, t1, config, rng)
+    events = draw_fixations(view, frame_of, t0, t1, config, rng)
     n = math.floor((t1 - t0) * config.rate_hz) + 1
     jitter = np.clip(
         rng.normal(0, config.jitter_ms / 1e3, n), -0.2 / config.rate_hz, 0.2 / config.rate_hz
@@ -249,7 +279,7 @@ def _sample_positions(view: RoadView, events: pd.DataFrame, ts: np.ndarray, fram
         a = view.target(kind[j[s]], distance[j[s]], frame_of(end[j[s]]))
         b = view.target(kind[j[s] + 1], distance[j[s] + 1], frame_of(start[j[s] + 1]))
         tau = (ts[s] - end[j[s]]) / np.maximum(start[j[s] + 1] - end[j[s]], 1e-9)
-        pos[s] = a + _min_jerk(np.clip(tau, 0, 1))[:, None] * (b - a)
+        pos[s] = a + min_jerk(np.clip(tau, 0, 1))[:, None] * (b - a)
     return pos
 
 

@@ -64,8 +64,8 @@ def summary_lines(results: dict) -> list[str]:
     for name, d in results["offline"]["paired"].items():
         other = name.split(" - ")[0]
         verdict = (
-            "not tested: one seed gives no interval"
-            if d["n"] < 2
+            f"not tested: {d['n']} seed(s), the rule needs at least 3"
+            if d["n"] < 3
             else "lower than Model1 (the interval excludes 0)"
             if d["high"] < 0
             else "higher than Model1 (the interval excludes 0)"
@@ -119,7 +119,9 @@ def build_report(root: str | Path) -> Path:
     doc.paragraph(
         f"Run folder `{root}`; scale `{scale.get('name', '?')}`, camera `{scale.get('camera', '?')}`; "
         f"seeds {results['seeds']}; machine {platform.machine()}, CPU {machine.describe()}. "
-        "Intervals are 95 % bootstrap intervals over training seeds."
+        "Intervals are 95 % intervals over training seeds: Student's t for paired "
+        "differences (the summary calls a difference only when that interval, over at least 3 "
+        "seeds, excludes 0), percentile bootstrap for the means of one model."
     )
     doc.heading("Summary")
     doc.bullets(summary_lines(results))
@@ -183,6 +185,7 @@ def build_report(root: str | Path) -> Path:
                     f"{r['lap_fraction']:.3f}",
                     f"{r['off_road_fraction']:.3f}",
                     f"{r['laps_finished']:.2f}",
+                    str(d.get("tracks", "—")),
                 ]
             )
         else:
@@ -194,13 +197,19 @@ def build_report(root: str | Path) -> Path:
                     _ci(ci["lap_fraction"], 3),
                     _ci(ci["off_road_fraction"], 3),
                     _ci(ci["laps_finished"], 2),
+                    str(d.get("tracks", "—")),
                 ]
             )
-    doc.table(["driver", "reward", "lap fraction", "time off road", "laps finished"], rows)
+    doc.table(
+        ["driver", "reward", "lap fraction", "time off road", "laps finished", "tracks"], rows
+    )
     setup = results["closed_loop"]
     seen = f", driving on {setup['camera']}-camera frames" if "camera" in setup else ""
     doc.paragraph(
-        f"Track seeds {setup['track_seeds']}, at most {setup['max_steps']} steps each{seen}."
+        f"Held-out track seeds from {setup['track_seeds'][0]} ({len(setup['track_seeds'])} in "
+        f"all; each driver drives the first `tracks` of them), at most {setup['max_steps']} "
+        f"steps each{seen}. Reward as CarRacing is scored: +1000/N per tile, −0.1 per step. "
+        "Intervals over training seeds; laps finished is the share of drives."
     )
     bars = {n: d["ci"]["lap_fraction"] for n, d in loop.items() if n != "Oracle"}
     if bars:

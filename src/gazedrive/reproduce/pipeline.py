@@ -99,6 +99,7 @@ def _dagger(scale: Scale, seed_dir: Path, base: str, folder: str) -> None:
         drives_per_round=scale.dagger_drives,
         max_steps=scale.dagger_steps,
         epochs_per_round=scale.dagger_epochs,
+        curve_tracks=scale.dagger_curve_tracks,
         workers=scale.workers,
         seed=int(seed_dir.name.split("_")[1]),
     )
@@ -132,6 +133,7 @@ def _evaluate(scale: Scale, out: Path) -> None:
         out,
         EvaluateConfig(
             closed_loop_tracks=scale.closed_loop_tracks,
+            driving_tracks=scale.driving_tracks,
             closed_loop_steps=scale.closed_loop_steps,
             workers=scale.workers,
         ),

@@ -40,6 +40,8 @@ class Scale(StageConfig):
     dagger_drives: int = 8  # tracks driven per round
     dagger_epochs: int = 2  # fine-tuning epochs per round
     dagger_steps: int = 1000
+    dagger_curve_tracks: int = 2  # validation tracks driven after every round (the curve)
+    driving_tracks: int = 20  # held-out tracks for the driving section (and the oracle)
 
     def __post_init__(self) -> None:
         if self.episodes < 5:
@@ -71,6 +73,8 @@ SCALES = {
         dagger_drives=1,
         dagger_epochs=1,
         dagger_steps=40,
+        dagger_curve_tracks=1,
+        driving_tracks=1,
     ),
     "quick": Scale(
         "quick",
@@ -85,6 +89,13 @@ SCALES = {
         net1_epochs=2,
         closed_loop_tracks=2,
         closed_loop_steps=400,
+        driving_seeds=1,
+        driving_models=("model1",),
+        dagger_rounds=2,
+        dagger_drives=4,
+        dagger_epochs=1,
+        dagger_steps=400,
+        driving_tracks=4,
     ),
     # Sized to run in under an hour on 2 CPU cores with 5 seeds. RoadSal's batch is 100, not
     # the paper's 300: with ~6,000 training maps, batch 300 gives too few SGD steps to learn.
@@ -101,6 +112,10 @@ SCALES = {
         net1_epochs=2,
         closed_loop_tracks=3,
         closed_loop_steps=1000,
+        driving_seeds=3,
+        dagger_rounds=3,
+        dagger_drives=6,
+        dagger_epochs=1,
     ),
     "paper": Scale(
         "paper",
@@ -115,5 +130,10 @@ SCALES = {
         net1_epochs=3,
         closed_loop_tracks=10,
         closed_loop_steps=1000,
+        driving_seeds=3,
+        dagger_rounds=4,
+        dagger_drives=8,
+        dagger_epochs=1,
+        dagger_curve_tracks=4,
     ),
 }

@@ -25,14 +25,44 @@ from gazedrive.sim.view import CAMERAS, CameraView, camera_params, make_camera
 
 @dataclass(frozen=True)
 class CollectConfig(StageConfig):
-    episodes: int = 10
-    seed: int = 0  # episode i drives track seed `seed * 10_000 + i`
-    max_steps: int = 1000
-    noise: float = 0.0  # std of the steering perturbation executed (labels stay clean)
-    noise_correlation: float = 0.9  # AR(1) coefficient per step: perturbations last ~10 steps
-    camera: str = "top"  # "top": CarRacing's chase view; "hood": first-person (sim/hood.py)
-    frame_size: int = 96  # hood frames only: any square size (227 like Deepdrive)
-    oracle: dict = field(default_factory=lambda: asdict(OracleParams()))
+    episodes: int = field(default=10, metadata={"help": "episodes to record", "positive": True})
+    seed: int = field(
+        default=0,
+        metadata={"help": "base seed of the tracks: episode i drives track seed seed·10000 + i"},
+    )
+    max_steps: int = field(
+        default=1000, metadata={"help": "step limit per episode", "positive": True}
+    )
+    noise: float = field(
+        default=0.0,
+        metadata={
+            "help": "std of a correlated steering perturbation the car executes; labels stay "
+            "the oracle's clean action, so the data shows recoveries"
+        },
+    )
+    noise_correlation: float = field(
+        default=0.9,
+        metadata={"help": "AR(1) coefficient of the perturbation per step: it lasts ~10 steps"},
+    )
+    camera: str = field(
+        default="top",
+        metadata={
+            "help": "top: CarRacing's top-down chase view; hood: a first-person road view "
+            "drawn from the same world (sim/hood.py, no HUD)",
+            "choices": CAMERAS,
+        },
+    )
+    frame_size: int = field(
+        default=96,
+        metadata={
+            "help": "frame width and height in pixels, hood camera only (227 like Deepdrive)",
+            "positive": True,
+        },
+    )
+    oracle: dict = field(
+        default_factory=lambda: asdict(OracleParams()),
+        metadata={"help": "the pure-pursuit oracle's parameters (OracleParams)"},
+    )
 
     def __post_init__(self) -> None:
         if not isinstance(self.episodes, int) or self.episodes <= 0:

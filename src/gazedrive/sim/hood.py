@@ -31,10 +31,11 @@ from __future__ import annotations
 import argparse
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from gazedrive.sim.hood_render import HoodRenderer, render_hood
+from gazedrive.sim.hood_render import HoodRenderer
 
 __all__ = ["HoodCamera", "HoodRenderer", "comparison_figure", "render_hood"]
 
@@ -189,6 +190,19 @@ class HoodCamera:
             )
 
 
+_RENDERERS: dict[HoodCamera, HoodRenderer] = {}
+
+
+def render_hood(env_unwrapped: Any, camera: HoodCamera | None = None) -> np.ndarray:
+    """One hood frame of a CarRacing env at its car's current pose (renderer cached per camera)."""
+    if camera is None:
+        camera = HoodCamera()
+    renderer = _RENDERERS.get(camera)
+    if renderer is None:
+        renderer = _RENDERERS.setdefault(camera, HoodRenderer(camera))
+    return renderer.render(env_unwrapped)
+
+
 # ----- hood frames beside top-down frames ---------------------------------------------
 def comparison_figure(
     path: str,
@@ -207,7 +221,8 @@ def comparison_figure(
     from gazedrive.sim.env import CarRacingSimulator
     from gazedrive.sim.oracle import PurePursuitOracle
 
-    camera = camera or HoodCamera()
+    if camera is None:
+        camera = HoodCamera()
     renderer = HoodRenderer(camera, supersample=supersample)
     sim = CarRacingSimulator(max_steps=max(moments) + 1)
     try:

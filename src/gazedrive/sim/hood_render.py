@@ -22,14 +22,11 @@ overhangs slanted edges by up to a pixel; PIL's edges land within about a third 
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 from gymnasium.envs.box2d.car_racing import GRASS_DIM
 from PIL import Image, ImageDraw
-
-if TYPE_CHECKING:
-    from gazedrive.sim.hood import HoodCamera
 
 SKY_TOP = np.array([92.0, 140.0, 212.0])  # zenith-ish blue at the frame's top row
 SKY_HORIZON = np.array([200.0, 218.0, 236.0])  # pale haze where the sky meets the ground
@@ -74,6 +71,30 @@ def _clip(poly: list[tuple[float, float, float]], planes: list[tuple[float, ...]
     return poly
 
 
+class PinholeGround(Protocol):
+    """What the renderer reads of its camera: a :class:`~gazedrive.sim.hood.HoodCamera`.
+
+    Typed here so that this module needs nothing from :mod:`gazedrive.sim.hood`, which
+    imports it.
+    """
+
+    width: int
+    height: int
+    near: float
+    far: float
+
+    @property
+    def focal_px(self) -> float: ...
+
+    @property
+    def center(self) -> tuple[float, float]: ...
+
+    @property
+    def horizon_row(self) -> float: ...
+
+    def to_camera(self, points: np.ndarray, car_xy: Any, heading: float) -> np.ndarray: ...
+
+
 class HoodRenderer:
     """Renders uint8 (H, W, 3) hood frames for a :class:`~gazedrive.sim.hood.HoodCamera`.
 
@@ -82,7 +103,7 @@ class HoodRenderer:
     ground colour.
     """
 
-    def __init__(self, camera: HoodCamera, supersample: int = 4) -> None:
+    def __init__(self, camera: PinholeGround, supersample: int = 4) -> None:
         if supersample < 1:
             raise ValueError(f"supersample must be ≥ 1, got {supersample}")
         self.camera = camera
@@ -239,18 +260,3 @@ class HoodRenderer:
             if len(clipped) >= 3:
                 pts = [((cx + f * px / pz) * s, (cy + f * py / pz) * s) for px, py, pz in clipped]
                 draw(pts, fill=colors[i])
-
-
-_RENDERERS: dict[Any, HoodRenderer] = {}
-
-
-def render_hood(env_unwrapped: Any, camera: HoodCamera | None = None) -> np.ndarray:
-    """One hood frame of a CarRacing env at its car's current pose (renderer cached per camera)."""
-    if camera is None:
-        from gazedrive.sim.hood import HoodCamera
-
-        camera = HoodCamera()
-    renderer = _RENDERERS.get(camera)
-    if renderer is None:
-        renderer = _RENDERERS.setdefault(camera, HoodRenderer(camera))
-    return renderer.render(env_unwrapped)

@@ -70,14 +70,25 @@ class DriveResult:
     oracle_steps: int = 0  # steps whose executed action was the oracle's
 
 
+class CentreLine:
+    """The closed polyline of a track's centre line, its segments precomputed once, so the
+    per-step distance costs one pass over the points."""
+
+    def __init__(self, track_xy: np.ndarray) -> None:
+        self.a = np.asarray(track_xy, np.float64)
+        self.ab = np.roll(self.a, -1, axis=0) - self.a
+        self.ab_ab = np.maximum(np.einsum("ij,ij->i", self.ab, self.ab), 1e-12)
+
+    def distance(self, point: np.ndarray) -> float:
+        ap = point - self.a
+        t = np.clip(np.einsum("ij,ij->i", ap, self.ab) / self.ab_ab, 0.0, 1.0)
+        d = ap - t[:, None] * self.ab
+        return float(np.sqrt(np.min(np.einsum("ij,ij->i", d, d))))
+
+
 def distance_to_centre_line(point: np.ndarray, track_xy: np.ndarray) -> float:
     """Shortest distance from a point to the closed polyline of the centre line."""
-    a = track_xy
-    b = np.roll(track_xy, -1, axis=0)
-    ab = b - a
-    t = np.clip(np.einsum("ij,ij->i", point - a, ab) / np.einsum("ij,ij->i", ab, ab), 0, 1)
-    closest = a + t[:, None] * ab
-    return float(np.min(np.linalg.norm(closest - point, axis=1)))
+    return CentreLine(track_xy).distance(np.asarray(point, np.float64))
 
 
 class Drive:
@@ -90,6 +101,7 @@ class Drive:
         self.frame = self.view.frame(self.sim, self.sim.reset(spec.seed))
         self.track = self.sim.track()
         self.track_xy = self.track[:, 2:4]
+        self.centre = CentreLine(self.track_xy)
         self.oracle = PurePursuitOracle(self.track, OracleParams(**oracle))
         self.rng = np.random.default_rng([spec.mix_seed, spec.seed, 2])
         self.recorder = EpisodeRecorder() if spec.record_to else None
@@ -126,7 +138,7 @@ class Drive:
         self.frame = self.view.frame(self.sim, result.frame)
         self.total += result.reward
         self.steps += 1
-        distance = distance_to_centre_line(self.sim.car_state().position, self.track_xy)
+        distance = self.centre.distance(self.sim.car_state().position)
         self.off += distance > ROAD_HALF_WIDTH
         lost = self.spec.stop_off_road is not None and distance > self.spec.stop_off_road
         if result.terminated or result.truncated or lost:

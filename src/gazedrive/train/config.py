@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import torch
@@ -72,36 +72,176 @@ DEFAULT_ROADSAL_FLOOR = 0.0
 
 @dataclass(frozen=True)
 class TrainConfig(StageConfig):
-    task: str
-    data: str
-    input: str = "raw"  # driver: raw (Model1) | roadsal (Model2) | autotasksal (Model3)
-    roadsal: str | None = None  # RoadSal run folder, for --input roadsal
-    net1: str | None = None  # AutoTaskSal run folder, for --input autotasksal
-    net2: str | None = None  # trained Model1 run folder, for task autotasksal
-    salmaps: str | None = None  # salmaps/<hash> to read (RoadSal); resolved to the hash used
-    epochs: int = 20
-    batch_size: int = 64
-    optimizer: str = "adam"
-    lr: float = 1e-3
-    momentum: float = 0.0
-    decay: float = 0.0
-    seed: int = 0
-    val_fraction: float = 0.2
-    split_seed: int = 0
-    precision: str = "fp32"  # resolved: fp32 | bf16
-    channels_last: bool = True
-    threads: int = 0  # resolved torch thread count
-    include_aug: bool = True  # RoadSal: add the central-bias crops of the fit episodes
-    lambda1: float = DEFAULT_LAMBDA1
-    lambda2: float = DEFAULT_LAMBDA2
-    loss1: str = "mean"  # eq. 3 ("mean") or the text's "mean_square"
-    roadsal_floor: float = DEFAULT_ROADSAL_FLOOR  # Model2: frame × (floor + (1 − floor)·map)
-    eval_batch_size: int = 500
-    world_size: int = 1
-    speed_input: bool = False  # driver: feed the car's measured speed to the FC part
-    speed_head: bool = False  # driver: auxiliary speed-prediction head (Codevilla et al. 2019)
-    speed_loss_weight: float = 0.1  # weight of the speed head's loss beside the action MSE
-    init: str | None = None  # driver: start from this run's weights (DAgger rounds fine-tune)
+    task: str = field(metadata={"help": "roadsal, driver or autotasksal (the subcommand)"})
+    data: str = field(metadata={"help": "dataset folder (from `gazedrive collect`)"})
+    input: str = field(
+        default="raw",
+        metadata={
+            "help": "raw frames (Model1), × RoadSal map (Model2), × Net1 map (Model3)",
+            "choices": INPUT_KINDS,
+            "tasks": ("driver",),
+        },
+    )
+    roadsal: str | None = field(
+        default=None,
+        metadata={
+            "help": "RoadSal run folder (--input roadsal)",
+            "metavar": "RUN",
+            "tasks": ("driver",),
+        },
+    )
+    net1: str | None = field(
+        default=None,
+        metadata={
+            "help": "AutoTaskSal run folder (--input autotasksal)",
+            "metavar": "RUN",
+            "tasks": ("driver",),
+        },
+    )
+    net2: str | None = field(
+        default=None,
+        metadata={
+            "help": "trained Model1 run folder (the frozen Net2)",
+            "metavar": "RUN",
+            "tasks": ("autotasksal",),
+        },
+    )
+    salmaps: str | None = field(
+        default=None,
+        metadata={
+            "help": "salmaps/<hash> folder to read (hash or prefix); the run saves the hash used",
+            "metavar": "HASH",
+            "default_text": "the newest",
+            "tasks": ("roadsal",),
+        },
+    )
+    epochs: int = field(
+        default=20, metadata={"help": "passes over the fit episodes", "positive": True}
+    )
+    batch_size: int = field(
+        default=64, metadata={"help": "global batch, split across ranks", "positive": True}
+    )
+    optimizer: str = field(
+        default="adam",
+        metadata={
+            "help": "keras_sgd: SGD with momentum and Keras time decay; adam: Adam",
+            "choices": OPTIMIZERS,
+        },
+    )
+    lr: float = field(default=1e-3, metadata={"help": "learning rate"})
+    momentum: float = field(default=0.0, metadata={"help": "keras_sgd momentum"})
+    decay: float = field(default=0.0, metadata={"help": "keras_sgd time decay: lr/(1+decay·step)"})
+    seed: int = field(default=0, metadata={"help": "seed of the initial weights and batch order"})
+    val_fraction: float = field(
+        default=0.2, metadata={"help": "share of non-test episodes for validation"}
+    )
+    split_seed: int = field(
+        default=0,
+        metadata={"help": "seed of the episode split (keep it fixed across models)"},
+    )
+    precision: str = field(
+        default="fp32",
+        metadata={
+            "help": "auto: bf16 compute with fp32 master weights where the CPU has native bf16 "
+            "and it was validated (RoadSal), else fp32; the run saves fp32 or bf16",
+            "choices": PRECISIONS,
+            "default_text": "auto",
+        },
+    )
+    channels_last: bool = field(
+        default=True, metadata={"help": "channels_last memory layout (on CPU faster than NCHW)"}
+    )
+    threads: int = field(
+        default=0,
+        metadata={
+            "help": "torch threads; the run saves the count used",
+            "positive": True,
+            "default_text": "torch's; torchrun sets 1",
+        },
+    )
+    include_aug: bool = field(
+        default=True,
+        metadata={
+            "help": "add the central-bias corner crops of the fit episodes (section 2.2)",
+            "tasks": ("roadsal",),
+        },
+    )
+    lambda1: float = field(
+        default=DEFAULT_LAMBDA1,
+        metadata={
+            "help": "weight of LOSS1, mean attention (eq. 5; the choice of the λ sweep in "
+            "benchmarks/lambda_sweep.py)",
+            "tasks": ("autotasksal",),
+        },
+    )
+    lambda2: float = field(
+        default=DEFAULT_LAMBDA2,
+        metadata={"help": "weight of LOSS2, action MSE (eq. 5)", "tasks": ("autotasksal",)},
+    )
+    loss1: str = field(
+        default="mean",
+        metadata={
+            "help": "LOSS1: eq. 3's mean attention, or the text's mean of squares",
+            "choices": LOSS1_KINDS,
+            "tasks": ("autotasksal",),
+        },
+    )
+    roadsal_floor: float = field(
+        default=DEFAULT_ROADSAL_FLOOR,
+        metadata={
+            "help": "Model2: multiply by floor + (1 − floor)·map, the map ÷ its max (0: the "
+            "paper's pure product, which blanks all but the salient blob; 0.25 keeps some "
+            "context)",
+            "tasks": ("driver",),
+        },
+    )
+    eval_batch_size: int = field(
+        default=500, metadata={"help": "validation batch", "positive": True}
+    )
+    world_size: int = field(
+        default=1, metadata={"help": "data-parallel processes (set by torchrun)"}
+    )
+    speed_input: bool = field(
+        default=False,
+        metadata={
+            "help": "also give the driver the car's measured speed (a frame with the HUD "
+            "masked does not show it; conditional imitation learning feeds it to the FC part)",
+            "tasks": ("driver",),
+        },
+    )
+    speed_head: bool = field(
+        default=False,
+        metadata={
+            "help": "auxiliary head predicting the speed from the image features, against "
+            "inertia (Codevilla et al. 2019)",
+            "tasks": ("driver",),
+        },
+    )
+    speed_loss_weight: float = field(
+        default=0.1,
+        metadata={
+            "help": "weight of the speed head's loss beside the action MSE",
+            "tasks": ("driver",),
+        },
+    )
+    select: str = field(
+        default="best",
+        metadata={
+            "help": "which weights the run keeps: best on validation, or the last epoch's "
+            "(DAgger rounds keep the last: their validation episodes are mostly the oracle's "
+            "own states, which fine-tuning on the driver's states may not improve)",
+            "choices": ("best", "last"),
+        },
+    )
+    init: str | None = field(
+        default=None,
+        metadata={
+            "help": "start from this driver run's weights (same architecture; DAgger rounds "
+            "fine-tune this way)",
+            "metavar": "RUN",
+            "tasks": ("driver",),
+        },
+    )
 
     def __post_init__(self) -> None:
         checks = [
@@ -111,6 +251,7 @@ class TrainConfig(StageConfig):
                 f"input must be one of {', '.join(INPUT_KINDS)}, got {self.input!r}",
             ),
             (self.optimizer in OPTIMIZERS, f"optimizer must be one of {', '.join(OPTIMIZERS)}"),
+            (self.select in ("best", "last"), f"select must be best or last, got {self.select!r}"),
             (self.precision in PRECISIONS, f"precision must be one of {', '.join(PRECISIONS)}"),
             (self.loss1 in LOSS1_KINDS, f"loss1 must be one of {', '.join(LOSS1_KINDS)}"),
             (self.epochs >= 1, f"epochs must be ≥ 1, got {self.epochs}"),

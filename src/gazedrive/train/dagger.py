@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import os
 import shutil
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -59,15 +59,31 @@ RUN_FILES = ("config.json", WEIGHTS_FILE, ATTENTION_FILE, "metrics.jsonl")
 
 @dataclass(frozen=True)
 class DaggerConfig(StageConfig):
-    rounds: int = 3
-    drives_per_round: int = 8
-    max_steps: int = 1000
-    beta0: float = 0.5  # β_i = beta0 ** i
-    epochs_per_round: int = 2
-    stop_off_road: float = 3 * ROAD_HALF_WIDTH
-    curve_tracks: int = 4  # validation tracks driven after every round (0: no curve)
-    workers: int = 2
-    seed: int = 0  # which DAgger tracks: DAGGER_SEED_BASE + seed·10000 + round·100 + drive
+    rounds: int = field(default=3, metadata={"help": "DAgger rounds after round 0"})
+    drives_per_round: int = field(
+        default=6, metadata={"help": "fresh training tracks driven per round"}
+    )
+    max_steps: int = field(default=1000, metadata={"help": "step limit of each drive"})
+    beta0: float = field(
+        default=0.5,
+        metadata={"help": "β_i = beta0^i: per-step probability of executing the oracle's action"},
+    )
+    epochs_per_round: int = field(
+        default=1, metadata={"help": "fine-tuning epochs on the aggregated data per round"}
+    )
+    stop_off_road: float = field(
+        default=3 * ROAD_HALF_WIDTH,
+        metadata={"help": "end a drive once the car is this far (world units) off the centre line"},
+    )
+    curve_tracks: int = field(
+        default=2,
+        metadata={"help": "validation tracks (800000+) each round's driver drives alone (0: none)"},
+    )
+    workers: int = field(default=2, metadata={"help": "simulator processes"})
+    seed: int = field(
+        default=0,
+        metadata={"help": "which DAgger tracks: 500000 + seed·10000 + round·100 + drive (0..39)"},
+    )
 
     def __post_init__(self) -> None:
         checks = [
@@ -161,6 +177,9 @@ def dagger(
                 "data": str(data),
                 "epochs": config.epochs_per_round,
                 "init": str(previous),
+                # The round's driver is the one trained on its data, not the best on a
+                # validation split that is mostly the oracle's own states.
+                "select": "last",
             },
             source=str(base_run / "config.json"),
         )

@@ -181,7 +181,7 @@ def fit(
             "images_per_s": round(n / train_seconds, 1),
         }
         rows.append(row)
-        improved = row["val_loss"] < best["val_loss"]
+        improved = row["val_loss"] < best["val_loss"] or config.select == "last"
         if improved:
             best = {"epoch": epoch, "val_loss": row["val_loss"]}
         _end_epoch(run, trainer, rows, best, improved)

@@ -1,0 +1,136 @@
+"""Closed-loop evaluation speed: the lockstep batched loop against one track at a time.
+
+In one run, on the same tracks and the same driver network (Model1 with speed input, fp32):
+
+- baseline: the previous evaluation, a process pool in which every worker drives one track
+  at a time and runs the driver on each single frame (batch 1);
+- lockstep: ``gazedrive.sim.lockstep.run_drives``: every worker steps its share of the
+  tracks, the driver runs once per step on the batch of all tracks' frames;
+- the simulator and the camera alone (oracle actions, no network), per process: the
+  ceiling a closed-loop worker can approach.
+
+Prints steps/s of each, the lockstep / baseline ratio (target ≥ 3×) and the closed-loop
+worker's share of the simulator-alone rate. The driver's weights are untrained (a trained
+one costs the same per frame); drives that end early are counted by their real steps.
+
+    python benchmarks/closed_loop.py [--tracks 20] [--steps 300] [--workers 2] [--run RUN]
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from gazedrive import machine
+from gazedrive.eval.closed_loop import drive, held_out_seeds
+from gazedrive.io import atomic_write
+from gazedrive.models.driver import Driver, DriverConfig
+from gazedrive.models.io import save_model
+from gazedrive.models.pipeline import Pipeline
+from gazedrive.sim.env import CarRacingSimulator
+from gazedrive.sim.lockstep import DriveSpec, run_drives
+from gazedrive.sim.oracle import PurePursuitOracle
+from gazedrive.sim.view import CameraView
+
+CAMERA, SIZE = "hood", 96
+
+
+def make_run(folder: Path) -> Path:
+    """A driver run folder with untrained Model1-with-speed weights (seeded)."""
+    import json
+
+    torch.manual_seed(0)
+    driver = Driver(DriverConfig(speed_input=True))
+    save_model(folder / "weights.safetensors", driver)
+    config = {"task": "driver", "input": "raw", "frame_shape": [SIZE, SIZE, 3], "hud_rows": 0}
+    (folder / "config.json").write_text(json.dumps({**config, "camera": CAMERA}))
+    return folder
+
+
+class OneFrame:
+    """The old per-track policy: the pipeline on one frame at a time."""
+
+    def __init__(self, run: str) -> None:
+        self.run = run
+
+    def reset(self, sim) -> None:
+        self.pipeline = Pipeline.from_run(self.run)
+
+    def act(self, frame: np.ndarray, speed: float) -> np.ndarray:
+        return self.pipeline.act(frame, speed)
+
+
+def _one_track(args: tuple[str, int, int]) -> int:
+    run, seed, steps = args
+    torch.set_num_threads(1)
+    return drive(OneFrame(run), seed, steps, CAMERA, SIZE).steps
+
+
+def baseline(run: Path, seeds: list[int], steps: int, workers: int) -> tuple[float, int]:
+    started = time.perf_counter()
+    with mp.get_context("spawn").Pool(workers) as pool:
+        total = sum(pool.map(_one_track, [(str(run), s, steps) for s in seeds]))
+    return time.perf_counter() - started, total
+
+
+def lockstep(run: Path, seeds: list[int], steps: int, workers: int) -> tuple[float, int]:
+    policy = Pipeline.from_run(run).act
+    specs = [DriveSpec(seed=s, max_steps=steps) for s in seeds]
+    started = time.perf_counter()
+    results = run_drives(specs, policy, CAMERA, SIZE, workers, progress=False)
+    return time.perf_counter() - started, sum(r["steps"] for r in results)
+
+
+def simulator_alone(seed: int, steps: int) -> float:
+    """Steps/s of CarRacing + the hood camera with the oracle driving, in this process."""
+    sim, view = CarRacingSimulator(max_steps=steps + 1), CameraView(CAMERA, SIZE)
+    view.frame(sim, sim.reset(seed))
+    oracle = PurePursuitOracle(sim.track())
+    started = time.perf_counter()
+    for _ in range(steps):
+        view.frame(sim, sim.step(oracle.act(sim.car_state()).action).frame)
+    rate = steps / (time.perf_counter() - started)
+    sim.close()
+    return rate
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--tracks", type=int, default=20)
+    parser.add_argument("--steps", type=int, default=300)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--run", help="a trained driver run (default: untrained weights)")
+    parser.add_argument("--out", help="also write the lines to this file")
+    args = parser.parse_args()
+    seeds = held_out_seeds(args.tracks)
+    with tempfile.TemporaryDirectory() as tmp:
+        run = Path(args.run) if args.run else make_run(Path(tmp))
+        alone = simulator_alone(seeds[0], args.steps)
+        t_base, n_base = baseline(run, seeds, args.steps, args.workers)
+        t_lock, n_lock = lockstep(run, seeds, args.steps, args.workers)
+    base_rate, lock_rate = n_base / t_base, n_lock / t_lock
+    lines = [
+        f"CPU: {machine.describe()}",
+        f"{args.tracks} tracks × ≤ {args.steps} steps, {args.workers} workers, {CAMERA} camera "
+        f"{SIZE} px, Model1 with speed input (fp32)",
+        f"simulator + camera alone (1 process): {alone:.1f} steps/s",
+        f"baseline, one track at a time, batch 1: {t_base:.1f} s, {base_rate:.1f} steps/s "
+        f"({base_rate / args.workers:.1f} per worker)",
+        f"lockstep, batched policy:              {t_lock:.1f} s, {lock_rate:.1f} steps/s "
+        f"({lock_rate / args.workers:.1f} per worker)",
+        f"=> lockstep / baseline: ×{lock_rate / base_rate:.2f}; closed-loop worker at "
+        f"{lock_rate / args.workers / alone:.0%} of the simulator-alone rate",
+    ]
+    print("\n".join(lines))
+    if args.out:
+        atomic_write(args.out, lambda p: p.write_text("\n".join(lines) + "\n"))
+
+
+if __name__ == "__main__":
+    main()

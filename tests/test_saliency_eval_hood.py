@@ -1,0 +1,68 @@
+"""Saliency evaluation on frames that are not 96×96: a 64-px hood dataset, untrained models.
+
+The models' input is always 96×96 (RoadSal's FC layer is sized for it); evaluation must give
+them the frames the way training and the Pipeline do, and score the maps at 64×64.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from conftest import make_dataset  # tests/ is on sys.path under pytest
+from gazedrive.data.datasets import SalmapsReader
+from gazedrive.eval import saliency_eval as S
+from gazedrive.eval.evaluate import EvaluateConfig, saliency
+from gazedrive.eval.salmetrics import METRICS
+from gazedrive.gaze.saliency import SaliencyConfig, salmaps_dataset
+from gazedrive.gaze.sync import SyncConfig, sync_dataset
+from gazedrive.gaze.synthetic import SynthGazeConfig, synth_dataset
+from gazedrive.models.io import WEIGHTS_FILE, build_model, save_model
+
+SIDE = 64
+
+
+@pytest.fixture(scope="module")
+def hood64(tmp_path_factory):
+    """collect --camera hood --frame-size 64 --episodes 2 --max-steps 30, gaze synth, sync,
+    salmaps; and untrained RoadSal and Net1 runs."""
+    base = tmp_path_factory.mktemp("hood64")
+    reader = make_dataset(base / "ds", episodes=2, max_steps=30, camera="hood", frame_size=SIDE)
+    synth_dataset(reader.root, SynthGazeConfig(), progress=False)
+    sync = SyncConfig()
+    sync_dataset(reader.root, sync, progress=False)
+    salmaps_dataset(reader.root, SaliencyConfig(sync_hash=sync.config_hash()), progress=False)
+    runs = {}
+    torch.manual_seed(0)
+    for kind, folder in (("roadsal", "roadsal"), ("net1", "net1")):
+        (base / folder).mkdir()
+        save_model(base / folder / WEIGHTS_FILE, build_model(kind))
+        runs[folder] = base / folder
+    return reader, SalmapsReader(reader.root), runs
+
+
+def test_attention_maps_of_64px_frames_come_back_at_64px(hood64):
+    reader, salmaps, runs = hood64
+    frames, maps, fix = S.ground_truth(reader, salmaps, reader.episode_indices())
+    assert frames.shape[1:] == (SIDE, SIDE, 3) and maps.shape[1:] == (SIDE, SIDE)
+    hud = int(reader.info.get("hud_rows", 0))
+    for folder in ("roadsal", "net1"):
+        pred = S.attention_maps(runs[folder], frames, hud, batch_size=16)
+        assert pred.shape == (len(frames), SIDE, SIDE) and pred.dtype == np.float32
+        assert np.isfinite(pred).all() and pred.min() >= 0.0 and pred.max() <= 1.0
+        scores = S.score_maps(pred, maps, fix)
+        assert set(scores) == set(METRICS) and all(np.isfinite(v) for v in scores.values())
+
+
+def test_evaluate_saliency_runs_on_a_64px_hood_dataset(hood64):
+    reader, salmaps, runs = hood64
+    episodes = reader.episode_indices()
+    results, samples = saliency(
+        reader, salmaps, {0: runs}, episodes[-1:], episodes[:-1], EvaluateConfig(samples=2)
+    )
+    for name in ("RoadSal", "Net1"):
+        row = results["models"][name]["per_seed"][0]
+        assert all(np.isfinite(row[m]) for m in METRICS)
+    assert samples["roadsal"].shape[1:] == (SIDE, SIDE)
+    assert set(results["baselines"]) == {"uniform", "centre prior", "mean training map"}
