@@ -65,14 +65,14 @@ def _database_property(workdir, edits, subject: str) -> None:
     con = sqlite3.connect(path)
     for table, column, value, rows, action in edits:
         name = COLUMNS[table][column % len(COLUMNS[table])]
-        if action == "drop":
-            con.execute(f"drop table if exists {table}")
-        elif action == "delete":
-            con.execute(f"delete from {table} where ID <= ?", (rows,))
-        else:
-            # A NOT NULL column, or a table dropped before: the edit is skipped.
-            with contextlib.suppress(sqlite3.Error):
-                con.execute(f"update {table} set {name} = ? where ID <= ?", (value, rows))
+        sql = {
+            "drop": (f"drop table if exists {table}", ()),
+            "delete": (f"delete from {table} where ID <= ?", (rows,)),
+            "update": (f"update {table} set {name} = ? where ID <= ?", (value, rows)),
+        }[action]
+        # A NOT NULL column, or a table dropped before: the edit is skipped.
+        with contextlib.suppress(sqlite3.Error):
+            con.execute(*sql)
     con.commit()
     con.close()
     check_file(path, subject)

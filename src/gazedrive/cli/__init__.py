@@ -19,6 +19,7 @@ from gazedrive.errors import GazedriveError
 VERB_ORDER = (
     "collect",
     "info",
+    "check",
     "view",
     "drive",
     "gaze",

@@ -385,8 +385,8 @@ def read_database(path: Path, subject: str = "") -> list[OgamaRecording]:
                 n for n in tables.values() if n.lower().endswith("rawdata") and n != "Rawdata"
             )
             raise GazedriveError(
-                f"{path}: table '{subject}Rawdata' does not exist "
-                f"(subject tables: {', '.join(have) or 'none'})"
+                f"{path}: table '{_one_line(subject)}Rawdata' does not exist "
+                f"(subject tables: {_names(have)})"
             )
         quoted = '"' + table.replace('"', '""') + '"'
         raw = con.execute(
@@ -409,9 +409,11 @@ def read_database(path: Path, subject: str = "") -> list[OgamaRecording]:
     finally:
         con.close()
     if not raw:
-        raise GazedriveError(f"{path}, table {table}: no samples for subject {subject!r}")
+        raise GazedriveError(
+            f"{path}, table {_one_line(table)}: no samples for subject {subject!r}"
+        )
     cols = list(zip(*raw, strict=True))
-    where = f"{path}, table {table}"
+    where = f"{path}, table {_one_line(table)}"
     labels = [f"row ID {i}" for i in cols[0]]
     names = ("TrialSequence", "Time", "PupilDiaX", "PupilDiaY", "GazePosX", "GazePosY")
     v = {n: numbers(cols[k + 1], n, labels, where) for k, n in enumerate(names)}
@@ -481,17 +483,24 @@ def _trials(rows: list[tuple], path: Path) -> dict[int, tuple[int | None, str, f
     }
 
 
+def _one_line(name: str) -> str:
+    """A name from the file as messages show it: as is, or escaped if it would break a line."""
+    return name if name.isprintable() else repr(name)[1:-1]
+
+
+def _names(names: list[str]) -> str:
+    return ", ".join(_one_line(n) for n in names) or "none"
+
+
 def choose_subject(subject: str, subjects: list[str], where: str) -> str:
     if subject:
         match = [s for s in subjects if s.lower() == subject.lower()]
         if not match:
-            raise GazedriveError(
-                f"{where}: no subject {subject!r} (subjects: {', '.join(subjects) or 'none'})"
-            )
+            raise GazedriveError(f"{where}: no subject {subject!r} (subjects: {_names(subjects)})")
         return match[0]
     if len(set(subjects)) != 1:
         raise GazedriveError(
-            f"{where}: {len(set(subjects))} subjects ({', '.join(subjects)}); "
+            f"{where}: {len(set(subjects))} subjects ({_names(subjects)}); "
             "choose one with --subject"
         )
     return subjects[0]

@@ -29,14 +29,7 @@ from torch import nn
 from gazedrive.data.frames import frames_batch, hud_keep, hud_rows, resize_to_model
 from gazedrive.errors import GazedriveError
 from gazedrive.io import read_json
-
-# Until eval/saliency_eval.py imports them from their new homes (data.frames, models.attention).
-from gazedrive.models.attention import (
-    INPUT_KINDS,
-    driver_input,
-    low_res_attention,
-    roadsal_attention,  # noqa: F401
-)
+from gazedrive.models.attention import INPUT_KINDS, driver_input, low_res_attention
 from gazedrive.models.attention import attention_map as _attention_map
 from gazedrive.models.driver import Driver
 from gazedrive.models.io import ATTENTION_FILE, WEIGHTS_FILE, load_model

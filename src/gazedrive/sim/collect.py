@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 import multiprocessing as mp
 import shutil
@@ -15,12 +16,21 @@ from tqdm import tqdm
 
 from gazedrive import constants as K
 from gazedrive.config import StageConfig
-from gazedrive.data.store import DatasetWriter, Episode, episode_name, rebuild_index, write_episode
+from gazedrive.data.store import (
+    DatasetWriter,
+    Episode,
+    episode_data_files,
+    episode_name,
+    rebuild_index,
+    write_episode,
+)
 from gazedrive.errors import GazedriveError
 from gazedrive.sim.env import ENV_ID, FPS, CarRacingSimulator
 from gazedrive.sim.oracle import OracleParams, PurePursuitOracle
 from gazedrive.sim.recorder import EpisodeRecorder
 from gazedrive.sim.view import CAMERAS, CameraView, camera_params, make_camera
+
+TRACK_SEED_LIMIT = 2**31
 
 
 @dataclass(frozen=True)
@@ -69,6 +79,15 @@ class CollectConfig(StageConfig):
             raise ValueError(f"episodes must be a positive whole number, got {self.episodes}")
         if self.max_steps <= 0:
             raise ValueError(f"max_steps must be positive, got {self.max_steps}")
+        # Track seeds seed·10000 + i must be ≥ 0 and < 2**31 (the simulator's seed range).
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
+            raise ValueError(f"seed must be a whole number, got {self.seed!r}")
+        if self.seed < 0 or self.track_seed(self.episodes - 1) >= TRACK_SEED_LIMIT:
+            raise ValueError(
+                f"seed must be between 0 and {(TRACK_SEED_LIMIT - self.episodes) // 10_000} "
+                f"for {self.episodes} episodes (track seeds seed·10000 + i must be below 2**31), "
+                f"got {self.seed}"
+            )
         if not (math.isfinite(self.noise) and self.noise >= 0):
             raise ValueError(f"noise must be a number ≥ 0, got {self.noise}")
         if not 0 <= self.noise_correlation < 1:
@@ -221,11 +240,14 @@ def collect(
     if workers <= 0:
         raise GazedriveError(f"--workers must be a positive whole number, got {workers}")
     out = Path(out)
+    created_out = not out.exists()
     todo = prepare_output(out, config, resume, overwrite)
-    DatasetWriter(out, dataset_info(config))
+    fresh = not any(out.iterdir())  # nothing of a previous run to keep
     jobs = [(config.to_dict(), str(out), i) for i in todo]
     bar = tqdm(total=len(jobs), desc="collect", unit="ep", disable=not progress)
+    committed = False
     try:
+        DatasetWriter(out, dataset_info(config))
         if workers == 1 or len(jobs) <= 1:
             for job in jobs:
                 _update(bar, _collect_one(job))
@@ -234,10 +256,24 @@ def collect(
             with ctx.Pool(min(workers, len(jobs)), initializer=_worker_init) as pool:
                 for result in pool.imap_unordered(_collect_one, jobs):
                     _update(bar, result)
+        committed = True
     finally:
         bar.close()
-        index = rebuild_index(out)
+        if not committed and fresh and not episode_data_files(out):
+            # Failed before any episode was written: leave no meta/ data/ frames/ behind.
+            _remove_new_dataset(out, created_out)
+        else:
+            index = rebuild_index(out)
     return index
+
+
+def _remove_new_dataset(out: Path, created_out: bool) -> None:
+    """Undo what this run created in a folder that was new or empty before it."""
+    for sub in (K.META_DIR, K.DATA_DIR, K.FRAMES_DIR):
+        shutil.rmtree(out / sub, ignore_errors=True)
+    if created_out:
+        with contextlib.suppress(OSError):
+            out.rmdir()  # only if nothing else appeared in it
 
 
 def _update(bar: tqdm, result: dict) -> None:

@@ -1,0 +1,268 @@
+"""``gazedrive check``: validate every file of a dataset folder, one problem per line."""
+
+from __future__ import annotations
+
+import argparse
+import struct
+import zlib
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+
+from gazedrive import constants as K
+from gazedrive.cli.common import verb_parser
+from gazedrive.data.store import DatasetReader, build_index, episode_data_files, episode_name
+from gazedrive.errors import GazedriveError
+from gazedrive.io import TMP_PREFIX, read_json
+
+EPILOG = """\
+examples:
+  gazedrive check runs/demo                       # info.json, index, every episode's files
+  gazedrive check runs/demo --gaze --sync --salmaps
+
+Reads every frame of every episode (slower than `gazedrive info`, which reads the index
+only). Prints each problem as `FILE: what is wrong`, then a summary line; the exit code is
+0 when nothing is wrong and 2 otherwise.
+"""
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = verb_parser(
+        sub,
+        "check",
+        help="validate every file of a dataset (and its gaze, sync and salmaps folders)",
+        description="Read and check meta/info.json, meta/episodes.parquet and every "
+        "episode's data parquet and frames npz against the format (docs/FORMAT.md); "
+        "optionally the gaze streams, sync folders and saliency maps.",
+        epilog=EPILOG,
+    )
+    p.add_argument("dataset", help="folder written by `gazedrive collect`")
+    p.add_argument("--gaze", action="store_true", help="also check gaze/ep_*.parquet streams")
+    p.add_argument("--sync", action="store_true", help="also check every sync/<hash>/ folder")
+    p.add_argument("--salmaps", action="store_true", help="also check every salmaps/<hash>/ folder")
+    p.set_defaults(func=run)
+
+
+class Problems:
+    """Collects one-line problems; ``attempt`` turns a GazedriveError into one."""
+
+    def __init__(self) -> None:
+        self.lines: list[str] = []
+
+    def add(self, message: str) -> None:
+        line = " ".join(str(message).split())  # one line, whatever the message held
+        self.lines.append(line)
+        print(line, flush=True)
+
+    def attempt(self, check: Callable[[], Any]) -> Any:
+        try:
+            return check()
+        except GazedriveError as exc:
+            self.add(str(exc))
+            return None
+
+
+def run(args: argparse.Namespace) -> int:
+    root = Path(args.dataset)
+    problems = Problems()
+    reader = problems.attempt(lambda: DatasetReader(root))
+    lengths: dict[int, int] = {}
+    if reader is not None:
+        lengths = check_episodes(reader, problems)
+        check_index(reader, lengths, problems)
+        if args.gaze:
+            check_gaze(root, lengths, problems)
+        if args.sync:
+            check_sync(root, lengths, problems)
+        if args.salmaps:
+            check_salmaps(reader, lengths, problems)
+    n = len(problems.lines)
+    extras = [name for name in ("gaze", "sync", "salmaps") if getattr(args, name)]
+    episodes = len(episode_data_files(root)) if reader is not None else 0
+    summary = f"{root}: checked {episodes} episode(s)" + (
+        f" with {', '.join(extras)}" if extras else ""
+    )
+    print(f"{summary}: {n} problem{'s' if n != 1 else ''}" if n else f"{summary}: no problems")
+    return 2 if n else 0
+
+
+def check_episodes(reader: DatasetReader, problems: Problems) -> dict[int, int]:
+    """Every episode's data and frames files; return the frame count of each readable one."""
+    lengths: dict[int, int] = {}
+    for data_file in episode_data_files(reader.root):
+        try:
+            index = int(data_file.stem[3:])
+        except ValueError:
+            problems.add(f"{data_file}: file name is not ep_NNNNNN.parquet")
+            continue
+        table = problems.attempt(lambda i=index: reader.load_table(i))
+        meta = problems.attempt(lambda i=index: reader.load_meta(i))
+        frames = problems.attempt(lambda i=index: reader.load_frames(i))
+        problems.attempt(lambda i=index: reader.load_track(i))
+        frames_file = reader.root / K.FRAMES_DIR / f"{episode_name(index)}.npz"
+        if table is None:
+            continue
+        n = len(table)
+        if frames is not None and len(frames) != n:
+            problems.add(f"{frames_file}: {len(frames)} frames but the data file has {n} rows")
+        if meta is not None and meta.get("length", n) != n:
+            problems.add(
+                f"{data_file}: metadata 'length' is {meta.get('length')!r} but the table has "
+                f"{n} rows"
+            )
+        lengths[index] = n
+    return lengths
+
+
+def check_index(reader: DatasetReader, lengths: dict[int, int], problems: Problems) -> None:
+    """meta/episodes.parquet is readable and lists exactly the episodes, with their lengths."""
+    stored = problems.attempt(reader.read_index)
+    if stored is None:
+        return
+    path = reader.index_path
+    listed = {
+        int(i): int(n) for i, n in zip(stored[K.EPISODE_INDEX], stored["length"], strict=True)
+    }
+    try:
+        expected = build_index(reader.root)
+    except GazedriveError:
+        return  # a damaged episode file, already reported
+    present = {int(i) for i in expected[K.EPISODE_INDEX]}
+    stale = sorted(set(listed) ^ present)
+    if stale:
+        shown = ", ".join(str(i) for i in stale[:10]) + (" ..." if len(stale) > 10 else "")
+        problems.add(
+            f"{path}: out of date, it and the episode files disagree on episode(s) {shown}; "
+            "rebuild it with gazedrive.data.store.rebuild_index"
+        )
+    wrong = sorted(i for i in set(listed) & set(lengths) if listed[i] != lengths[i])
+    if wrong:
+        problems.add(
+            f"{path}: column 'length' disagrees with the data files for episode(s) "
+            f"{', '.join(str(i) for i in wrong[:10])}"
+        )
+
+
+def check_gaze(root: Path, lengths: dict[int, int], problems: Problems) -> None:
+    from gazedrive.gaze.stream import read_stream_file
+
+    folder = root / K.GAZE_DIR
+    files = sorted(p for p in folder.glob("ep_*.parquet") if not p.name.startswith(TMP_PREFIX))
+    if not files:
+        problems.add(f"{folder}: no gaze streams (run `gazedrive gaze synth` or an import)")
+        return
+    config = folder / "config.json"
+    if config.exists():
+        problems.attempt(lambda: read_json(config, "the gaze source config"))
+    for path in files:
+        problems.attempt(lambda p=path: read_stream_file(p))
+        _check_known_episode(path, lengths, problems)
+
+
+def check_sync(root: Path, lengths: dict[int, int], problems: Problems) -> None:
+    base = root / K.SYNC_DIR
+    folders = sorted(p for p in base.glob("*") if p.is_dir())
+    if not folders:
+        problems.add(f"{base}: no sync output (run `gazedrive sync`)")
+        return
+    for folder in folders:
+        config = folder / "config.json"
+        if not config.is_file():
+            problems.add(f"{config}: missing (the sync folder is incomplete)")
+            continue
+        problems.attempt(lambda c=config: read_json(c, "the sync config"))
+        problems.attempt(lambda f=folder: read_json(f / "clock.json", "the fitted clocks"))
+        for path in sorted(folder.glob("ep_*.parquet")):
+            if not path.name.startswith(TMP_PREFIX):
+                problems.attempt(lambda p=path: _check_sync_file(p, lengths))
+
+
+def _check_sync_file(path: Path, lengths: dict[int, int]) -> None:
+    from gazedrive.gaze.sync import load_sync
+
+    index = _episode_of(path)
+    try:
+        table = load_sync(path.parent.parent.parent, path.parent.name, index)
+    except (KeyError, TypeError, ValueError, IndexError, pa.ArrowException) as exc:
+        # damaged pandas metadata, which load_sync lets through
+        raise GazedriveError(f"{path}: corrupt sync file ({exc})") from exc
+    missing = [c for c in ("frame_index", "x", "y", "valid", "n_samples") if c not in table]
+    if missing:
+        raise GazedriveError(f"{path}: missing column(s) {', '.join(missing)}")
+    if index not in lengths:
+        raise GazedriveError(f"{path}: episode {index} is not in the dataset")
+    n = lengths[index]
+    frame_index = table["frame_index"].to_numpy()
+    if len(table) != n or not np.array_equal(frame_index, np.arange(n)):
+        raise GazedriveError(
+            f"{path}: column 'frame_index' should be 0..{n - 1} (one row per frame), got "
+            f"{len(table)} rows"
+        )
+    if table["valid"].dtype != np.bool_:
+        raise GazedriveError(f"{path}: column 'valid' is {table['valid'].dtype}; expected bool")
+    for column in ("x", "y"):
+        if not pd.api.types.is_float_dtype(table[column]):
+            raise GazedriveError(
+                f"{path}: column {column!r} is {table[column].dtype}; expected float32"
+            )
+        if not np.isfinite(table[column].to_numpy()[table["valid"].to_numpy()]).all():
+            raise GazedriveError(f"{path}: column {column!r} is not finite where 'valid' is set")
+
+
+def check_salmaps(reader: DatasetReader, lengths: dict[int, int], problems: Problems) -> None:
+    from gazedrive.data.datasets import SalmapsReader
+
+    base = reader.root / K.SALMAPS_DIR
+    folders = sorted(p for p in base.glob("*") if p.is_dir())
+    if not folders:
+        problems.add(f"{base}: no saliency maps (run `gazedrive salmaps`)")
+        return
+    shape = reader.frame_shape[:2] if reader.frame_shape else None
+    for folder in folders:
+        if not (folder / "config.json").is_file():
+            problems.add(f"{folder / 'config.json'}: missing (the salmaps folder is incomplete)")
+            continue
+        maps = problems.attempt(lambda f=folder: _salmaps_reader(SalmapsReader, reader.root, f))
+        if maps is None:
+            continue
+        for index in maps.episode_indices():
+            path = folder / f"{episode_name(index)}.npz"
+            if index not in lengths:
+                problems.add(f"{path}: episode {index} is not in the dataset (or unreadable)")
+                continue
+            problems.attempt(lambda i=index, m=maps, p=path: _load_maps(m, i, p, shape, lengths))
+
+
+def _load_maps(maps: Any, index: int, path: Path, shape: Any, lengths: dict[int, int]) -> None:
+    try:
+        maps.load(index, shape, lengths[index])
+    except (zlib.error, struct.error, NotImplementedError) as exc:
+        # a damaged deflate stream inside the npz, which SalmapsReader.load lets through
+        raise GazedriveError(f"{path}: corrupt saliency file ({exc})") from exc
+
+
+def _salmaps_reader(cls: type, root: Path, folder: Path) -> Any:
+    maps = cls(root, folder.name)
+    read_json(folder / "config.json", "the saliency config")
+    return maps
+
+
+def _episode_of(path: Path) -> int:
+    try:
+        return int(path.stem[3:])
+    except ValueError:
+        raise GazedriveError(f"{path}: file name is not ep_NNNNNN.{path.suffix[1:]}") from None
+
+
+def _check_known_episode(path: Path, lengths: dict[int, int], problems: Problems) -> None:
+    try:
+        index = _episode_of(path)
+    except GazedriveError as exc:
+        problems.add(str(exc))
+        return
+    if index not in lengths:
+        problems.add(f"{path}: episode {index} is not in the dataset (or unreadable)")
