@@ -4,13 +4,15 @@ In one run, on the same tracks and the same driver network (Model1 with speed in
 
 - baseline: the previous evaluation, a process pool in which every worker drives one track
   at a time and runs the driver on each single frame (batch 1);
-- lockstep: ``gazedrive.sim.lockstep.run_drives``: every worker steps its share of the
-  tracks, the driver runs once per step on the batch of all tracks' frames;
+- central lockstep: ``gazedrive.sim.lockstep.run_drives``: every worker steps its share of
+  the tracks, the driver runs in this process once per step on all tracks' frames;
+- grouped (what evaluation and DAgger use): ``run_groups``: each worker drives groups of 5
+  tracks to the end, its own driver once per step on the group's frames;
 - the simulator and the camera alone (oracle actions, no network), per process: the
   ceiling a closed-loop worker can approach.
 
-Prints steps/s of each, the lockstep / baseline ratio (target ≥ 3×) and the closed-loop
-worker's share of the simulator-alone rate. The driver's weights are untrained (a trained
+Prints steps/s of each, the ratios to the baseline (target ≥ 3×) and a grouped worker's
+share of the simulator-alone rate. The driver's weights are untrained (a trained
 one costs the same per frame); drives that end early are counted by their real steps.
 
     python benchmarks/closed_loop.py [--tracks 20] [--steps 300] [--workers 2] [--run RUN]
@@ -32,9 +34,9 @@ from gazedrive.eval.closed_loop import drive, held_out_seeds
 from gazedrive.io import atomic_write
 from gazedrive.models.driver import Driver, DriverConfig
 from gazedrive.models.io import save_model
-from gazedrive.models.pipeline import Pipeline
+from gazedrive.models.pipeline import Pipeline, RunPolicy
 from gazedrive.sim.env import CarRacingSimulator
-from gazedrive.sim.lockstep import DriveSpec, run_drives
+from gazedrive.sim.lockstep import DriveSpec, run_drives, run_groups
 from gazedrive.sim.oracle import PurePursuitOracle
 from gazedrive.sim.view import CameraView
 
@@ -87,6 +89,13 @@ def lockstep(run: Path, seeds: list[int], steps: int, workers: int) -> tuple[flo
     return time.perf_counter() - started, sum(r["steps"] for r in results)
 
 
+def grouped(run: Path, seeds: list[int], steps: int, workers: int) -> tuple[float, int]:
+    specs = [DriveSpec(seed=s, max_steps=steps) for s in seeds]
+    started = time.perf_counter()
+    results = run_groups(specs, RunPolicy(run), CAMERA, SIZE, workers, progress=False)
+    return time.perf_counter() - started, sum(r["steps"] for r in results)
+
+
 def simulator_alone(seed: int, steps: int) -> float:
     """Steps/s of CarRacing + the hood camera with the oracle driving, in this process."""
     sim, view = CarRacingSimulator(max_steps=steps + 1), CameraView(CAMERA, SIZE)
@@ -114,7 +123,8 @@ def main() -> None:
         alone = simulator_alone(seeds[0], args.steps)
         t_base, n_base = baseline(run, seeds, args.steps, args.workers)
         t_lock, n_lock = lockstep(run, seeds, args.steps, args.workers)
-    base_rate, lock_rate = n_base / t_base, n_lock / t_lock
+        t_group, n_group = grouped(run, seeds, args.steps, args.workers)
+    base_rate, lock_rate, group_rate = n_base / t_base, n_lock / t_lock, n_group / t_group
     lines = [
         f"CPU: {machine.describe()}",
         f"{args.tracks} tracks × ≤ {args.steps} steps, {args.workers} workers, {CAMERA} camera "
@@ -124,8 +134,11 @@ def main() -> None:
         f"({base_rate / args.workers:.1f} per worker)",
         f"lockstep, batched policy:              {t_lock:.1f} s, {lock_rate:.1f} steps/s "
         f"({lock_rate / args.workers:.1f} per worker)",
-        f"=> lockstep / baseline: ×{lock_rate / base_rate:.2f}; closed-loop worker at "
-        f"{lock_rate / args.workers / alone:.0%} of the simulator-alone rate",
+        f"grouped, batched in each worker:       {t_group:.1f} s, {group_rate:.1f} steps/s "
+        f"({group_rate / args.workers:.1f} per worker)",
+        f"=> central lockstep / baseline: ×{lock_rate / base_rate:.2f}; grouped (what "
+        f"evaluation uses) / baseline: ×{group_rate / base_rate:.2f}; a grouped worker at "
+        f"{group_rate / args.workers / alone:.0%} of the simulator-alone rate",
     ]
     print("\n".join(lines))
     if args.out:

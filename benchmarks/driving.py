@@ -23,7 +23,7 @@ from pathlib import Path
 from gazedrive import machine
 from gazedrive.eval.closed_loop import evaluate_closed_loop, held_out_seeds, summarise
 from gazedrive.eval.stats import t_interval
-from gazedrive.models.pipeline import Pipeline
+from gazedrive.models.pipeline import RunPolicy
 from gazedrive.sim.collect import CollectConfig, collect
 from gazedrive.train.config import resolve_config
 from gazedrive.train.dagger import DaggerConfig, dagger
@@ -41,7 +41,7 @@ def scored(run: Path | None, seeds: list[int], workers: int, cache: Path) -> dic
     """Closed-loop summary of a run (None: the oracle), cached beside the run."""
     if cache.is_file():
         return json.loads(cache.read_text())
-    policy = None if run is None else Pipeline.from_run(run).act
+    policy = None if run is None else RunPolicy(run)
     drives = evaluate_closed_loop(
         policy, seeds, 1000, workers, progress=False, camera="hood", frame_size=96
     )

@@ -16,7 +16,7 @@ from gazedrive.eval.closed_loop import (
     held_out_seeds,
     summarise,
 )
-from gazedrive.sim.lockstep import DriveSpec, run_drives
+from gazedrive.sim.lockstep import DriveSpec, run_drives, run_groups
 
 
 class StraightPolicy:
@@ -53,6 +53,11 @@ def batch_follower(frames: np.ndarray, speeds: np.ndarray) -> np.ndarray:
     return np.stack([road_follower(f, s) for f, s in zip(frames, speeds, strict=True)])
 
 
+def make_follower():
+    """The policy factory a worker calls (picklable: a module-level function)."""
+    return batch_follower
+
+
 def test_distance_to_centre_line_by_hand():
     square = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]])
     assert distance_to_centre_line(np.array([5.0, 2.0]), square) == pytest.approx(2.0)
@@ -71,7 +76,8 @@ def test_oracle_drives_on_the_road_and_a_blind_policy_does_not():
 
 def test_lockstep_gives_the_one_track_results_for_a_fixed_policy():
     """Three tracks of different lengths stepped together (two worker processes, and in
-    this process) give exactly what driving each track alone gives."""
+    this process; centrally, and in groups batched inside each worker) give exactly what
+    driving each track alone gives."""
     seeds, steps = held_out_seeds(3), [120, 90, 60]
     alone = [
         asdict(drive(FollowerPolicy(), s, max_steps=n)) for s, n in zip(seeds, steps, strict=True)
@@ -79,8 +85,9 @@ def test_lockstep_gives_the_one_track_results_for_a_fixed_policy():
     specs = [DriveSpec(seed=s, max_steps=n) for s, n in zip(seeds, steps, strict=True)]
     local = run_drives(specs, batch_follower, workers=1, progress=False)
     parallel = run_drives(specs, batch_follower, workers=2, progress=False)
-    for a, b, c in zip(alone, local, parallel, strict=True):
-        assert b == c
+    grouped = run_groups(specs, make_follower, workers=2, progress=False, group_size=2)
+    for a, b, c, d in zip(alone, local, parallel, grouped, strict=True):
+        assert b == c == d
         assert {k: b[k] for k in a} == a
     assert [r["steps"] for r in local] == steps
     assert len({r["reward"] for r in local}) == 3  # three different drives

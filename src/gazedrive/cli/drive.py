@@ -55,6 +55,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from gazedrive.errors import GazedriveError
+
+    if args.seed is not None and not 0 <= args.seed < 2**31:
+        raise GazedriveError(f"--seed must be a track seed in [0, 2**31), got {args.seed}")
     if args.human:
         return run_human(args)
     return run_model(args)

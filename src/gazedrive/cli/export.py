@@ -38,19 +38,30 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import math
+
     from gazedrive.errors import GazedriveError
+    from gazedrive.io import atomic_path
     from gazedrive.models.export import check_onnx, export_onnx
     from gazedrive.models.pipeline import Pipeline
 
+    if not (math.isfinite(args.tolerance) and args.tolerance >= 0):
+        raise GazedriveError(f"--tolerance must be a finite number ≥ 0, got {args.tolerance}")
+    out = Path(args.out)
+    if out.is_dir():
+        raise GazedriveError(f"{out}: is a folder; --out names the .onnx file to write")
     pipeline = Pipeline.from_run(args.run)
-    export_onnx(pipeline, Path(args.out), opset=args.opset)
-    message = f"{args.out}: {pipeline.kind} pipeline exported"
-    if not args.no_check:
-        diff = check_onnx(pipeline, Path(args.out))
-        if diff > args.tolerance:
-            raise GazedriveError(
-                f"{args.out}: ONNX Runtime differs from PyTorch by {diff:.3g} > {args.tolerance}"
-            )
-        message += f", max |ONNX − PyTorch| = {diff:.2e}"
+    message = f"{out}: {pipeline.kind} pipeline exported"
+    # Exported and checked under a temporary name: a graph that fails the check is not kept.
+    with atomic_path(out) as tmp:
+        export_onnx(pipeline, tmp, opset=args.opset)
+        if not args.no_check:
+            diff = check_onnx(pipeline, tmp)
+            if diff > args.tolerance:
+                raise GazedriveError(
+                    f"{out}: ONNX Runtime differs from PyTorch by {diff:.3g} > {args.tolerance}; "
+                    "nothing written"
+                )
+            message += f", max |ONNX − PyTorch| = {diff:.2e}"
     print(message)
     return 0

@@ -6,7 +6,6 @@ Also runnable as ``python -m gazedrive.cli.train ...`` (the form torchrun's ``-m
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -110,13 +109,10 @@ def run(args: argparse.Namespace) -> int:
 
 def _saved_options(path: Path) -> dict[str, Any]:
     """The options a run was started with, so `--resume` needs only --out."""
-    from gazedrive.errors import GazedriveError
+    from gazedrive.io import read_json
     from gazedrive.train.config import TrainConfig
 
-    try:
-        saved = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise GazedriveError(f"{path}: cannot read the run's config ({exc})") from exc
+    saved = read_json(path, "a run's config")
     keys = {f.name for f in exposed_fields(TrainConfig, exclude=EXCLUDE)}
     return {k: v for k, v in saved.items() if k in keys and v is not None}
 

@@ -8,8 +8,8 @@ car's centre off the road (farther than the road half-width from the centre line
 whether the lap was finished.
 
 :func:`evaluate_closed_loop` drives all tracks of one driver in lockstep
-(:mod:`gazedrive.sim.lockstep`): simulators step in worker processes and the driver runs
-once per step on the batch of every track's frame. :func:`drive` is the one-track loop (for
+(:mod:`gazedrive.sim.lockstep`): each worker process drives groups of tracks, its driver
+once per step on the batch of the group's frames. :func:`drive` is the one-track loop (for
 videos, and the reference the lockstep results are tested against).
 """
 
@@ -22,12 +22,12 @@ import numpy as np
 
 from gazedrive.sim.env import ROAD_HALF_WIDTH, CarRacingSimulator
 from gazedrive.sim.lockstep import (
-    BatchPolicy,
     CentreLine,
     DriveResult,
     DriveSpec,
+    PolicyFactory,
     distance_to_centre_line,
-    run_drives,
+    run_groups,
     summarise,
 )
 from gazedrive.sim.oracle import PurePursuitOracle
@@ -101,7 +101,7 @@ def held_out_seeds(k: int) -> list[int]:
 
 
 def evaluate_closed_loop(
-    policy: BatchPolicy | None,
+    make_policy: PolicyFactory | None,
     seeds: Sequence[int],
     max_steps: int = 1000,
     workers: int = 1,
@@ -110,7 +110,8 @@ def evaluate_closed_loop(
     camera: str = "top",
     frame_size: int = 96,
 ) -> list[dict]:
-    """Drive every seed in lockstep with the batch ``policy`` (None: the oracle), seeing the
-    frames of ``camera`` at ``frame_size`` (the dataset's camera); one dict per seed."""
+    """Drive every seed with the policy that ``make_policy()`` builds in each worker (e.g.
+    ``RunPolicy(run)``; None: the oracle), batched over groups of tracks, seeing the frames
+    of ``camera`` at ``frame_size`` (the dataset's camera); one dict per seed."""
     specs = [DriveSpec(seed=int(s), max_steps=max_steps) for s in seeds]
-    return run_drives(specs, policy, camera, frame_size, workers, progress=progress, desc=desc)
+    return run_groups(specs, make_policy, camera, frame_size, workers, progress=progress, desc=desc)

@@ -29,7 +29,7 @@ from gazedrive.eval.closed_loop import evaluate_closed_loop, held_out_seeds
 from gazedrive.eval.offline import ACTIONS, evaluate_run
 from gazedrive.eval.stats import bootstrap_ci, paired_difference
 from gazedrive.io import atomic_path, write_json
-from gazedrive.models.pipeline import Pipeline
+from gazedrive.models.pipeline import Pipeline, RunPolicy
 
 DRIVERS = {"Model1": "model1", "Model2": "model2", "Model3": "model3"}
 # The driving section (beyond the paper): the same drivers given the speed, after DAgger.
@@ -176,7 +176,7 @@ def closed_loop(
         for seed, r in sorted(runs.items()):
             if folder in r:
                 drives = evaluate_closed_loop(
-                    Pipeline.from_run(r[folder]).act,
+                    RunPolicy(r[folder]),
                     tracks,
                     steps,
                     workers,

@@ -165,3 +165,19 @@ def speed_batch(speed: np.ndarray | float | None, n: int, needed: bool) -> torch
     if len(s) != n or not np.all(np.isfinite(s)):
         raise ValueError(f"expected {n} finite speed value(s), got {s.shape[0]}")
     return torch.from_numpy(s)
+
+
+class RunPolicy:
+    """A driver run as a picklable policy factory for closed loop (``sim.lockstep.run_groups``):
+    each worker process calls it once and gets ``Pipeline.act`` (frames, speeds → actions),
+    on one thread (the workers are one per core)."""
+
+    def __init__(self, run: str | Path) -> None:
+        self.run = str(run)
+
+    def __call__(self):
+        import multiprocessing
+
+        if multiprocessing.parent_process() is not None:  # a worker: one thread per process
+            torch.set_num_threads(1)
+        return Pipeline.from_run(self.run).act

@@ -88,8 +88,9 @@ class CollectConfig(StageConfig):
                 f"for {self.episodes} episodes (track seeds seed·10000 + i must be below 2**31), "
                 f"got {self.seed}"
             )
-        if not (math.isfinite(self.noise) and self.noise >= 0):
-            raise ValueError(f"noise must be a number ≥ 0, got {self.noise}")
+        # Steering lives in [-1, 1]: a perturbation std above 10 is no longer noise.
+        if not (math.isfinite(self.noise) and 0 <= self.noise <= 10):
+            raise ValueError(f"noise must be a number in [0, 10], got {self.noise}")
         if not 0 <= self.noise_correlation < 1:
             raise ValueError(f"noise_correlation must be in [0, 1), got {self.noise_correlation}")
         if self.camera not in CAMERAS:

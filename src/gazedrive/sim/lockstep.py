@@ -346,3 +346,73 @@ def summarise(results: list[dict]) -> dict:
     summary["laps_finished"] = int(sum(r["lap_finished"] for r in results))
     summary["tracks"] = len(results)
     return summary
+
+
+# --- batched per worker ------------------------------------------------------------------
+
+GROUP_SIZE = 5  # tracks per group: a group's frames are one policy batch
+
+PolicyFactory = Callable[[], BatchPolicy]  # picklable; called once in each worker
+
+
+def _run_group(args: tuple[list[dict], str, int, dict, PolicyFactory | None]) -> list[dict]:
+    """A worker drives one group of tracks to the end, the policy batched over the group."""
+    specs, camera, frame_size, oracle, make_policy = args
+    group = DriveGroup(specs, camera, frame_size, oracle)
+    policy = make_policy() if make_policy is not None else None
+    live, frames, speeds = group.observe()
+    while live:
+        actions = None if policy is None else _checked(policy(frames, speeds), len(live))
+        live, frames, speeds = group.step(actions)
+    return group.close()
+
+
+def _checked(actions: np.ndarray, n: int) -> np.ndarray:
+    actions = np.asarray(actions, np.float32)
+    if actions.shape != (n, 3) or not np.all(np.isfinite(actions)):
+        raise ValueError(f"the policy must return finite ({n}, 3) actions, got {actions.shape}")
+    return actions
+
+
+def run_groups(
+    specs: Sequence[DriveSpec],
+    make_policy: PolicyFactory | None,
+    camera: str = "top",
+    frame_size: int = 96,
+    workers: int = 1,
+    oracle: dict | None = None,
+    progress: bool = True,
+    desc: str = "closed loop",
+    group_size: int = GROUP_SIZE,
+) -> list[dict]:
+    """Drive every spec; returns one result dict per spec, in the specs' order.
+
+    The specs are cut into groups of ``group_size`` tracks, in order; each worker process
+    builds the policy once (``make_policy()``; None: the oracle drives) and drives a group
+    to the end, stepping its tracks in lockstep with one policy call per step on the
+    group's frames. Unlike :func:`run_drives` no process waits for another and no frame
+    crosses a pipe; the groups are the same whatever ``workers`` is, so the results are too.
+    """
+    if not specs:
+        return []
+    oracle = oracle or asdict(OracleParams())
+    starts = range(0, len(specs), max(1, int(group_size)))
+    jobs = [
+        ([asdict(s) for s in specs[i : i + group_size]], camera, frame_size, oracle, make_policy)
+        for i in starts
+    ]
+    out: list[dict | None] = []
+    with tqdm(total=len(specs), desc=desc, unit="track", disable=not progress) as bar:
+        if workers <= 1 or len(jobs) == 1:
+            for job in jobs:
+                out += _run_group(job)
+                bar.update(len(job[0]))
+        else:
+            with mp.get_context("spawn").Pool(min(int(workers), len(jobs))) as pool:
+                for results in pool.imap(_run_group, jobs):  # in order
+                    out += results
+                    bar.update(len(results))
+    for spec, result in zip(specs, out, strict=True):
+        if result is None:
+            raise RuntimeError(f"track {spec.seed} did not finish")
+    return out  # type: ignore[return-value]

@@ -47,9 +47,9 @@ from gazedrive.data.store import DatasetReader, episode_name, rebuild_index
 from gazedrive.errors import GazedriveError
 from gazedrive.io import read_json, write_json
 from gazedrive.models.io import ATTENTION_FILE, WEIGHTS_FILE
-from gazedrive.models.pipeline import Pipeline
+from gazedrive.models.pipeline import RunPolicy
 from gazedrive.sim.env import ROAD_HALF_WIDTH
-from gazedrive.sim.lockstep import DriveSpec, run_drives, summarise
+from gazedrive.sim.lockstep import DriveSpec, run_groups, summarise
 
 DAGGER_SEED_BASE = 500_000  # training tracks only: far from collect seeds and held-out 900000+
 CURVE_SEED_BASE = 800_000  # validation tracks for the per-round curve (not the held-out ones)
@@ -228,9 +228,9 @@ def _drive_round(
         for j, index in enumerate(episodes)
     ]
     camera, size = _camera(base)
-    return run_drives(
+    return run_groups(
         specs,
-        Pipeline.from_run(run).act,
+        RunPolicy(run),
         camera,
         size,
         config.workers,
@@ -246,9 +246,9 @@ def _curve(run: Path, base: dict[str, Any], config: DaggerConfig, progress: bool
     seeds = [CURVE_SEED_BASE + i for i in range(config.curve_tracks)]
     specs = [DriveSpec(seed=s, max_steps=config.max_steps) for s in seeds]
     camera, size = _camera(base)
-    drives = run_drives(
+    drives = run_groups(
         specs,
-        Pipeline.from_run(run).act,
+        RunPolicy(run),
         camera,
         size,
         config.workers,

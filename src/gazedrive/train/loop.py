@@ -133,9 +133,11 @@ def fit(
     """Train ``config`` into the run folder ``out``; return the metrics rows (epoch 0..N)."""
     ctx = ctx or DistContext()
     run = Path(out)
-    prepare_run(run, resume, overwrite, ctx)
+    check_run(run, resume, overwrite)
     torch.set_num_threads(config.threads)
     task = make_task(config, progress=progress and ctx.is_main)
+    # Only once the data loaded: a run that cannot start (no dataset, bad input) writes nothing.
+    prepare_run(run, resume, overwrite, ctx)
     config = TrainConfig.from_dict({**config.to_dict(), **task.resolved, "world_size": ctx.world})
     trainer = Trainer(config, task, ctx)
     saved = C.load_latest(run) if resume else None
@@ -214,13 +216,18 @@ def _end_epoch(
     distributed.barrier(trainer.ctx)
 
 
-def prepare_run(run: Path, resume: bool, overwrite: bool, ctx: DistContext) -> None:
+def check_run(run: Path, resume: bool, overwrite: bool) -> None:
+    """Refuse to start over an existing run unless told to resume or overwrite (no writes)."""
     exists = (run / CONFIG_FILE).exists() or C.has_checkpoint(run)
     # --resume without a complete checkpoint (killed before epoch 0 was saved) starts afresh.
     if exists and not resume and not overwrite:
         raise GazedriveError(
             f"{run}: already holds a training run; use --resume to continue it or --overwrite to replace it"
         )
+
+
+def prepare_run(run: Path, resume: bool, overwrite: bool, ctx: DistContext) -> None:
+    check_run(run, resume, overwrite)
     if overwrite and ctx.is_main:
         shutil.rmtree(run / C.CHECKPOINT_DIR, ignore_errors=True)
         for name in RUN_FILES:
