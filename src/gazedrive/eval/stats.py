@@ -33,17 +33,22 @@ class Interval:
         return {"mean": self.mean, "low": self.low, "high": self.high, "n": self.n}
 
 
+def _checked(values: np.ndarray, confidence: float, name: str) -> np.ndarray:
+    values = np.asarray(values, dtype=np.float64).ravel()
+    if values.size == 0:
+        raise ValueError(f"{name} needs at least one value")
+    if not np.all(np.isfinite(values)):
+        raise ValueError(f"{name} got NaN or infinite values")
+    if not 0 < confidence < 1:
+        raise ValueError(f"confidence must be in (0, 1), got {confidence}")
+    return values
+
+
 def bootstrap_ci(
     values: np.ndarray, confidence: float = 0.95, resamples: int = 10_000, seed: int = 0
 ) -> Interval:
     """Percentile bootstrap interval of the mean. One value gives a zero-width interval."""
-    values = np.asarray(values, dtype=np.float64).ravel()
-    if values.size == 0:
-        raise ValueError("bootstrap_ci needs at least one value")
-    if not np.all(np.isfinite(values)):
-        raise ValueError("bootstrap_ci got NaN or infinite values")
-    if not 0 < confidence < 1:
-        raise ValueError(f"confidence must be in (0, 1), got {confidence}")
+    values = _checked(values, confidence, "bootstrap_ci")
     mean = float(values.mean())
     if values.size == 1:
         return Interval(mean, mean, mean, 1)
@@ -59,13 +64,7 @@ def t_interval(values: np.ndarray, confidence: float = 0.95) -> Interval:
     """Student's t interval of the mean. One value gives a zero-width interval (n = 1)."""
     from scipy.stats import t
 
-    values = np.asarray(values, dtype=np.float64).ravel()
-    if values.size == 0:
-        raise ValueError("t_interval needs at least one value")
-    if not np.all(np.isfinite(values)):
-        raise ValueError("t_interval got NaN or infinite values")
-    if not 0 < confidence < 1:
-        raise ValueError(f"confidence must be in (0, 1), got {confidence}")
+    values = _checked(values, confidence, "t_interval")
     mean = float(values.mean())
     if values.size == 1:
         return Interval(mean, mean, mean, 1)

@@ -200,8 +200,15 @@ def dagger(
     return state
 
 
-def _camera(base: dict[str, Any]) -> tuple[str, int]:
-    return str(base["camera"]), int(base["frame_shape"][0])
+def _drive(
+    specs: list[DriveSpec], run: Path, base: dict[str, Any], config: DaggerConfig, progress: bool,
+    desc: str,
+) -> list[dict]:  # fmt: skip
+    """The run's driver on ``specs``, through the camera its dataset was recorded with."""
+    camera, size = str(base["camera"]), int(base["frame_shape"][0])
+    return run_groups(
+        specs, RunPolicy(run), camera, size, config.workers, progress=progress, desc=desc
+    )
 
 
 def _drive_round(
@@ -227,16 +234,7 @@ def _drive_round(
         )
         for j, index in enumerate(episodes)
     ]
-    camera, size = _camera(base)
-    return run_groups(
-        specs,
-        RunPolicy(run),
-        camera,
-        size,
-        config.workers,
-        progress=progress,
-        desc=f"DAgger round {round_} (β={beta:.3g})",
-    )
+    return _drive(specs, run, base, config, progress, f"DAgger round {round_} (β={beta:.3g})")
 
 
 def _curve(run: Path, base: dict[str, Any], config: DaggerConfig, progress: bool) -> dict | None:
@@ -245,16 +243,7 @@ def _curve(run: Path, base: dict[str, Any], config: DaggerConfig, progress: bool
         return None
     seeds = [CURVE_SEED_BASE + i for i in range(config.curve_tracks)]
     specs = [DriveSpec(seed=s, max_steps=config.max_steps) for s in seeds]
-    camera, size = _camera(base)
-    drives = run_groups(
-        specs,
-        RunPolicy(run),
-        camera,
-        size,
-        config.workers,
-        progress=progress,
-        desc=f"DAgger curve {run.name}",
-    )
+    drives = _drive(specs, run, base, config, progress, f"DAgger curve {run.name}")
     return {**summarise(drives), "seeds": seeds}
 
 
