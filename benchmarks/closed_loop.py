@@ -4,7 +4,7 @@ In one run, on the same tracks and the same driver network (Model1 with speed in
 
 - baseline: the previous evaluation, a process pool in which every worker drives one track
   at a time and runs the driver on each single frame (batch 1);
-- central lockstep: ``gazedrive.sim.lockstep.run_drives``: every worker steps its share of
+- central lockstep: ``gazedrive.sim.lockstep_central.run_drives``: every worker steps its share of
   the tracks, the driver runs in this process once per step on all tracks' frames;
 - grouped (what evaluation and DAgger use): ``run_groups``: each worker drives groups of 5
   tracks to the end, its own driver once per step on the group's frames;
@@ -36,7 +36,8 @@ from gazedrive.models.driver import Driver, DriverConfig
 from gazedrive.models.io import save_model
 from gazedrive.models.pipeline import Pipeline, RunPolicy
 from gazedrive.sim.env import CarRacingSimulator
-from gazedrive.sim.lockstep import DriveSpec, run_drives, run_groups
+from gazedrive.sim.lockstep import DriveSpec, run_groups
+from gazedrive.sim.lockstep_central import run_drives
 from gazedrive.sim.oracle import PurePursuitOracle
 from gazedrive.sim.view import CameraView
 

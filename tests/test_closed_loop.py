@@ -16,7 +16,8 @@ from gazedrive.eval.closed_loop import (
     held_out_seeds,
     summarise,
 )
-from gazedrive.sim.lockstep import DriveSpec, run_drives, run_groups
+from gazedrive.sim.lockstep import DriveSpec, run_groups
+from gazedrive.sim.lockstep_central import run_drives
 
 
 class StraightPolicy:
