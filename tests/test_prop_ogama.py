@@ -18,7 +18,8 @@ from hypothesis import strategies as st
 
 from gazedrive.errors import GazedriveError
 from gazedrive.gaze.ogama import OgamaImportConfig, read_recordings, to_stream
-from gazedrive.gaze.ogama_read import MAX_MS, MAX_PX, SQLITE_MAGIC
+from gazedrive.gaze.ogama_numbers import MAX_MS, MAX_PX
+from gazedrive.gaze.ogama_read import SQLITE_MAGIC
 from test_gaze_ogama import COLUMNS  # tests/ is on sys.path under pytest
 
 FAST = settings(
