@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import functools
 import itertools
 import os
 import subprocess
 import sys
 import warnings
+from dataclasses import asdict
 
 import gymnasium as gym
 import numpy as np
@@ -14,6 +16,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import gazedrive
+from gazedrive.gaze.online import make_env
 from gazedrive.gaze.road_view import KINDS
 from gazedrive.gaze.synthetic import SynthGazeConfig, synthesize
 from gazedrive.sim.base import CarState
@@ -21,6 +24,7 @@ from gazedrive.sim.camera import TopDownCamera
 from gazedrive.sim.collect import CollectConfig, record_episode
 from gazedrive.sim.env import mask_hud
 from gazedrive.sim.gym_env import CarRacingCameraEnv
+from gazedrive.sim.lockstep import DriveGroup, DriveSpec, run_groups
 from gazedrive.sim.oracle import OracleParams, PurePursuitOracle
 
 IDS = ("gazedrive/CarRacingHood-v0", "gazedrive/CarRacingTop-v0")
@@ -174,3 +178,63 @@ def test_online_gaze_matches_the_offline_model_on_the_same_drive():
     online = np.array(online)
     np.testing.assert_allclose(np.nanmean(online, 0), offline.mean(0), atol=4.0)
     np.testing.assert_allclose(np.nanstd(online, 0), offline.std(0), rtol=0.25)
+
+
+class GazeRecordingPolicy:
+    """A picklable factory whose policy takes the gaze point: steers by a fixed rule and
+    keeps every gaze point it was given (one worker, in-process)."""
+
+    takes_gaze = True
+
+    def __init__(self) -> None:
+        self.seen: list[np.ndarray] = []
+        self.make_env = functools.partial(make_env, synthetic_gaze=True)
+
+    def __call__(self):
+        def act(frames, speeds, gaze):
+            self.seen.append(np.array(gaze))
+            return np.tile(np.array([[0.0, 0.3, 0.0]], np.float32), (len(frames), 1))
+
+        return act
+
+
+def test_closed_loop_drives_the_gymnasium_env_and_hands_its_gaze_to_the_policy():
+    # The closed loop's drives are the registered env: stepping gymnasium.make's env with the
+    # same actions gives the same rewards, and the policy is shown the env's info["gaze"].
+    factory = GazeRecordingPolicy()
+    seeds, steps = [900_000, 900_001], 40
+    results = run_groups(
+        [DriveSpec(seed=s, max_steps=steps) for s in seeds],
+        factory,
+        camera="hood",
+        frame_size=64,
+        progress=False,
+    )
+    seen = np.stack(factory.seen)  # (steps, 2 tracks, 2)
+    assert seen.shape == (steps, 2, 2)
+    for k, seed in enumerate(seeds):
+        env = gym.make(
+            "gazedrive/CarRacingHood-v0",
+            frame_size=64,
+            synthetic_gaze=True,
+            max_episode_steps=steps,
+        )
+        _, info = env.reset(seed=seed)
+        gaze, total = [info["gaze"]], 0.0
+        for _ in range(steps - 1):
+            _, reward, _, _, info = env.step(np.array([0.0, 0.3, 0.0], np.float32))
+            gaze.append(info["gaze"])
+            total += reward
+        _, reward, _, truncated, _ = env.step(np.array([0.0, 0.3, 0.0], np.float32))
+        env.close()
+        assert truncated and results[k]["steps"] == steps
+        assert results[k]["reward"] == pytest.approx(total + reward, abs=1e-9)
+        np.testing.assert_array_equal(seen[:, k], np.stack(gaze))
+        assert np.isfinite(seen[:, k]).all(1).mean() > 0.8  # the eye is on the road ahead
+
+
+def test_a_policy_without_gaze_gets_none_and_nan_gaze_is_what_a_bare_env_gives():
+    group = DriveGroup([asdict(DriveSpec(seed=3, max_steps=5))], "hood", 32, asdict(OracleParams()))
+    assert isinstance(group.drives[0].env.unwrapped, CarRacingCameraEnv)
+    assert np.isnan(group.gaze()).all() and group.gaze().shape == (1, 2)
+    group.close()

@@ -33,9 +33,11 @@ def make_env(
     render_mode: str | None = None,
     synthetic_gaze: bool = False,
     gaze_config: SynthGazeConfig | dict[str, Any] | None = None,
+    max_steps: int | None = None,
 ) -> gym.Env:
-    """The registered envs' entry point: the camera env, with synthetic gaze if asked."""
-    env = CarRacingCameraEnv(camera, frame_size, render_mode)
+    """The registered envs' entry point: the camera env, with synthetic gaze if asked
+    (``max_steps`` truncates the unwrapped env, for users that drive it without TimeLimit)."""
+    env = CarRacingCameraEnv(camera, frame_size, render_mode, max_steps)
     return SyntheticGazeInfo(env, gaze_config) if synthetic_gaze else env
 
 

@@ -23,9 +23,10 @@ from gazedrive.data.writer import DatasetWriter, rebuild_index, write_episode
 from gazedrive.errors import GazedriveError
 from gazedrive.parallel import Executor, require_folder
 from gazedrive.sim.env import ENV_ID, FPS
+from gazedrive.sim.gym_env import camera_env
 from gazedrive.sim.oracle import OracleParams, PurePursuitOracle
 from gazedrive.sim.recorder import EpisodeRecorder
-from gazedrive.sim.view import CameraView, camera_params, make_camera
+from gazedrive.sim.view import camera_params, make_camera
 
 TRACK_SEED_LIMIT = 2**31
 
@@ -105,36 +106,38 @@ class CollectConfig(StageConfig):
 
 
 def record_episode(config: CollectConfig, episode: int) -> Episode:
-    """Drive one track with the oracle and return everything the recorder keeps."""
+    """Drive one track with the oracle and return everything the recorder keeps.
+
+    The drive goes through the Gymnasium camera env (:func:`gazedrive.sim.gym_env.camera_env`,
+    what ``gymnasium.make("gazedrive/CarRacingHood-v0")`` builds), recording its frames as
+    rendered (the HUD masked only when learning)."""
     seed = config.track_seed(episode)
-    view = CameraView(config.camera, config.frame_size)
-    sim = view.simulator(config.max_steps)
+    env = camera_env(config.camera, config.frame_size, max_steps=config.max_steps)
     try:
-        frame = view.frame(sim, sim.reset(seed))
-        track = sim.track()
+        env.reset(seed=seed)
+        track = env.track
         oracle = PurePursuitOracle(track, OracleParams(**config.oracle))
         rng = np.random.default_rng([config.seed, episode, 1])
         recorder, perturbation, lap_finished = EpisodeRecorder(), 0.0, False
         innovation = config.noise * math.sqrt(1 - config.noise_correlation**2)
         while True:
-            car = sim.car_state()
+            car = env.car_state()
             decision = oracle.act(car)
             executed = decision.action.copy()
             if config.noise > 0:
                 perturbation = config.noise_correlation * perturbation + innovation * rng.normal()
                 executed[0] = np.clip(executed[0] + perturbation, -1.0, 1.0)
             recorder.record(
-                frame, sim.sim_time, decision.action, executed, car, decision.target, sim.zoom
+                env.frame, env.sim_time, decision.action, executed, car, decision.target, env.zoom
             )
-            result = sim.step(executed)
-            recorder.reward(result.reward)
-            frame = view.frame(sim, result.frame)
-            if result.terminated or result.truncated:
-                lap_finished = result.lap_finished
+            _, reward, terminated, truncated, info = env.step(executed)
+            recorder.reward(reward)
+            if terminated or truncated:
+                lap_finished = bool(info["lap_finished"])
                 break
-        tiles = sim.tiles_visited()
+        tiles = env.tiles_visited()
     finally:
-        sim.close()
+        env.close()
     return recorder.episode(
         track,
         seed,

@@ -50,14 +50,19 @@ class CarRacingCameraEnv(gym.Env[dict, np.ndarray]):
         camera: str = "hood",
         frame_size: int = 96,
         render_mode: str | None = None,
+        max_steps: int | None = None,
     ) -> None:
+        if max_steps is not None and max_steps <= 0:
+            raise ValueError(f"max_steps must be a positive number of steps, got {max_steps}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.view = CameraView(camera, frame_size)  # checks camera and frame_size
         self.camera: Camera = make_camera(camera, frame_size)
         self.render_mode = render_mode
         self._hud_rows = self.camera.hud_rows
-        self._sim = self.view.simulator(_NO_LIMIT)
+        # max_steps truncates episodes here, for users (the closed loop) that drive the env
+        # unwrapped; the registered envs leave it to their TimeLimit.
+        self._sim = self.view.simulator(max_steps or _NO_LIMIT)
         self.observation_space = spaces.Dict(
             {
                 "frame": spaces.Box(0, 255, (frame_size, frame_size, 3), np.uint8),
@@ -95,6 +100,19 @@ class CarRacingCameraEnv(gym.Env[dict, np.ndarray]):
     def track(self) -> np.ndarray:
         """The current track's centre line, (N, 4): alpha, beta, x, y in driving order."""
         return self._track.copy()
+
+    @property
+    def frame(self) -> np.ndarray:
+        """The latest frame as rendered (HUD included: what a recording keeps), read-only."""
+        if self._frame is None:
+            raise gym.error.ResetNeeded("call reset() before reading the frame")
+        view = self._frame.view()
+        view.flags.writeable = False
+        return view
+
+    def tiles_visited(self) -> int:
+        """Road tiles the car has touched this episode."""
+        return self._sim.tiles_visited()
 
     def car_state(self) -> CarState:
         """The car's pose and speed now."""
@@ -140,3 +158,8 @@ class CarRacingCameraEnv(gym.Env[dict, np.ndarray]):
             "tiles_visited": self._sim.tiles_visited(),
             "track_tiles": len(self._track),
         }
+
+
+def camera_env(camera: str = "hood", frame_size: int = 96, max_steps: int | None = None) -> gym.Env:
+    """The bare camera env, truncating at ``max_steps`` (the closed loop's default env)."""
+    return CarRacingCameraEnv(camera, frame_size, max_steps=max_steps)

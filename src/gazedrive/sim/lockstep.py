@@ -34,13 +34,17 @@ from gazedrive.data.frames import FrameHistory
 from gazedrive.data.writer import write_episode
 from gazedrive.parallel import Executor, require_folder
 from gazedrive.sim.env import FPS, ROAD_HALF_WIDTH
+from gazedrive.sim.gym_env import CarRacingCameraEnv, camera_env
 from gazedrive.sim.oracle import OracleParams, PurePursuitOracle
 from gazedrive.sim.recorder import EpisodeRecorder
-from gazedrive.sim.view import CameraView, make_camera
+from gazedrive.sim.view import make_camera
 
 # (frames (N, H, W, 3) uint8 — (N, K, H, W, 3) with a frame history —, speeds (N,) float32
 # world units/s) → actions (N, 3)
 BatchPolicy = Callable[[np.ndarray, np.ndarray], np.ndarray]
+# (camera=, frame_size=, max_steps=) → a Gymnasium env whose ``unwrapped`` is a
+# CarRacingCameraEnv; picklable (it travels to the workers). Default: the bare camera env.
+EnvFactory = Callable[..., Any]
 ACTION_LOW = np.array([-1.0, 0.0, 0.0], np.float32)
 ACTION_HIGH = np.array([1.0, 1.0, 1.0], np.float32)
 
@@ -98,7 +102,13 @@ def distance_to_centre_line(point: np.ndarray, track_xy: np.ndarray) -> float:
 
 
 class Drive:
-    """One simulator driving one track: observation, step, bookkeeping, recording."""
+    """One Gymnasium camera env driving one track: observation, step, bookkeeping, recording.
+
+    The env is :class:`gazedrive.sim.gym_env.CarRacingCameraEnv` (what
+    ``gymnasium.make("gazedrive/CarRacingHood-v0")`` builds), or what ``make_env`` builds
+    around one (e.g. with synthetic gaze in ``info``); the policy is shown its observations
+    (the HUD-free frame and the speed) and, where the env gives one, its ``info["gaze"]``.
+    """
 
     def __init__(
         self,
@@ -107,13 +117,16 @@ class Drive:
         frame_size: int,
         oracle: dict,
         history: tuple[int, int] = (1, 1),
+        make_env: EnvFactory | None = None,
     ) -> None:
         self.spec, self.camera, self.frame_size = spec, camera, frame_size
-        self.view = CameraView(camera, frame_size)
-        self.sim = self.view.simulator(spec.max_steps)
+        self.env = (make_env or camera_env)(
+            camera=camera, frame_size=frame_size, max_steps=spec.max_steps
+        )
+        self.base: CarRacingCameraEnv = self.env.unwrapped
         self.stack = FrameHistory(*history) if history[0] > 1 else None
-        self._see(self.view.frame(self.sim, self.sim.reset(spec.seed)))
-        self.track = self.sim.track()
+        self._see(*self.env.reset(seed=spec.seed))
+        self.track = self.base.track
         self.track_xy = self.track[:, 2:4]
         self.centre = CentreLine(self.track_xy)
         self.oracle = PurePursuitOracle(self.track, OracleParams(**oracle))
@@ -123,18 +136,16 @@ class Drive:
         self.steps = self.off = self.oracle_steps = 0
         self.lap = self.done = False
 
-    def _see(self, frame: np.ndarray) -> None:
-        """The camera frame of the current state, and what the policy is shown of it."""
-        self.frame = frame
-        self.observation = frame if self.stack is None else self.stack.push(frame)
-
-    @property
-    def speed(self) -> float:
-        return self.sim.car_state().speed
+    def _see(self, observation: dict, info: dict) -> None:
+        """The env's observation of the current state, and what the policy is shown of it."""
+        shown = observation["frame"]
+        self.observation = shown if self.stack is None else self.stack.push(shown)
+        self.speed = float(observation["speed"][0])
+        self.gaze = np.asarray(info.get("gaze", (np.nan, np.nan)), np.float32)
 
     def step(self, action: np.ndarray | None) -> None:
         """Execute the policy's ``action`` (or, with probability beta, the oracle's)."""
-        car = self.sim.car_state()
+        car = self.base.car_state()
         decision = self.oracle.act(car)
         use_oracle = action is None or (self.spec.beta > 0 and self.rng.random() < self.spec.beta)
         chosen = decision.action if use_oracle else np.asarray(action, np.float32)
@@ -143,29 +154,29 @@ class Drive:
         if self.recorder is not None:
             # The label is the oracle's clean action for this true state (DAgger's expert).
             self.recorder.record(
-                self.frame,
-                self.sim.sim_time,
+                self.base.frame,
+                self.base.sim_time,
                 decision.action,
                 executed,
                 car,
                 decision.target,
-                self.sim.zoom,
+                self.base.zoom,
             )
-        result = self.sim.step(executed)
+        observation, reward, terminated, truncated, info = self.env.step(executed)
         if self.recorder is not None:
-            self.recorder.reward(result.reward)
-        self._see(self.view.frame(self.sim, result.frame))
-        self.total += result.reward
+            self.recorder.reward(reward)
+        self._see(observation, info)
+        self.total += reward
         self.steps += 1
-        distance = self.centre.distance(self.sim.car_state().position)
+        distance = self.centre.distance(self.base.car_state().position)
         self.off += distance > ROAD_HALF_WIDTH
         lost = self.spec.stop_off_road is not None and distance > self.spec.stop_off_road
-        if result.terminated or result.truncated or lost:
-            self.lap, self.done = result.lap_finished, True
+        if terminated or truncated or lost:
+            self.lap, self.done = bool(info["lap_finished"]), True
 
     def finish(self) -> dict:
         """The drive's result; writes its episode first when recording."""
-        tiles = self.sim.tiles_visited()
+        tiles = self.base.tiles_visited()
         if self.recorder is not None and self.recorder.rows:
             episode = self.recorder.episode(
                 self.track,
@@ -178,7 +189,7 @@ class Drive:
                 **self.spec.meta,
             )
             write_episode(self.spec.record_to, self.spec.episode_index, episode)
-        self.sim.close()
+        self.env.close()
         return asdict(
             DriveResult(
                 seed=int(self.spec.seed),
@@ -203,9 +214,11 @@ class DriveGroup:
         frame_size: int,
         oracle: dict,
         history: tuple[int, int] = (1, 1),
+        make_env: EnvFactory | None = None,
     ) -> None:
         self.drives = [
-            Drive(DriveSpec(**s), camera, frame_size, oracle, tuple(history)) for s in specs
+            Drive(DriveSpec(**s), camera, frame_size, oracle, tuple(history), make_env)
+            for s in specs
         ]
         self.results: list[dict | None] = [None] * len(self.drives)
 
@@ -219,6 +232,11 @@ class DriveGroup:
         frames = np.stack([self.drives[i].observation for i in live])
         speeds = np.array([self.drives[i].speed for i in live], np.float32)
         return live, frames, speeds
+
+    def gaze(self) -> np.ndarray:
+        """Where the live drives' envs say the eye is, (N, 2) pixel (col, row); NaN where an
+        env gives no gaze (in :meth:`observe`'s order)."""
+        return np.stack([self.drives[i].gaze for i in self.active()]).reshape(-1, 2)
 
     def step(self, actions: np.ndarray | None) -> tuple[list[int], np.ndarray, np.ndarray]:
         """Step every live drive (``actions`` in the order :meth:`observe` gave), finish the
@@ -234,7 +252,7 @@ class DriveGroup:
         """The results in the order of the specs (None for a drive cut short)."""
         for i, drive in enumerate(self.drives):  # drives cut short by an interruption
             if self.results[i] is None:
-                drive.sim.close()
+                drive.env.close()
         return self.results
 
 
@@ -251,22 +269,31 @@ def summarise(results: list[dict]) -> dict:
 GROUP_SIZE = 5  # tracks per group: a group's frames are one policy batch
 
 # Picklable; called once in each worker. A factory whose policy takes stacked frames says so
-# with a ``history`` attribute (K, stride), as ``gazedrive.models.pipeline.RunPolicy`` does.
+# with a ``history`` attribute (K, stride), as ``gazedrive.models.pipeline.RunPolicy`` does;
+# one whose policy also takes the gaze point of each frame, (frames, speeds, gaze (N, 2)) →
+# actions, says so with ``takes_gaze = True`` and names the env that gives it (``make_env``,
+# an :data:`EnvFactory` whose info carries ``gaze``).
 PolicyFactory = Callable[[], BatchPolicy]
 
 
 def _run_group(
-    args: tuple[list[dict], str, int, dict, PolicyFactory | None, tuple[int, int]],
+    args: tuple[
+        list[dict], str, int, dict, PolicyFactory | None, tuple[int, int], EnvFactory | None
+    ],
 ) -> list[dict]:
     """A worker drives one group of tracks to the end, the policy batched over the group."""
-    specs, camera, frame_size, oracle, make_policy, history = args
+    specs, camera, frame_size, oracle, make_policy, history, make_env = args
     for root in {s["record_to"] for s in specs if s.get("record_to")}:
         require_folder(root)  # on a Ray node: the shared dataset folder
-    group = DriveGroup(specs, camera, frame_size, oracle, history)
+    group = DriveGroup(specs, camera, frame_size, oracle, history, make_env)
     policy = make_policy() if make_policy is not None else None
+    takes_gaze = bool(getattr(make_policy, "takes_gaze", False))
     live, frames, speeds = group.observe()
     while live:
-        actions = None if policy is None else _checked(policy(frames, speeds), len(live))
+        actions = None
+        if policy is not None:
+            raw = policy(frames, speeds, group.gaze()) if takes_gaze else policy(frames, speeds)
+            actions = _checked(raw, len(live))
         live, frames, speeds = group.step(actions)
     return group.close()
 
@@ -290,6 +317,7 @@ def run_groups(
     group_size: int = GROUP_SIZE,
     history: tuple[int, int] | None = None,
     ray: str | None = None,
+    make_env: EnvFactory | None = None,
 ) -> list[dict]:
     """Drive every spec; returns one result dict per spec, in the specs' order.
 
@@ -299,13 +327,16 @@ def run_groups(
     group's frames. Unlike :func:`gazedrive.sim.lockstep_central.run_drives` no process waits for another and no frame
     crosses a pipe; the groups are the same whatever ``workers`` is, so the results are too.
     ``history`` (K, stride) is the policy's frame history; by default the factory's
-    ``history`` attribute, else one frame. ``ray`` (auto, an address or local) runs the
+    ``history`` attribute, else one frame. ``make_env`` builds each drive's env (default:
+    the factory's ``make_env`` attribute, else the bare camera env). ``ray`` (auto, an address or local) runs the
     groups as tasks on a Ray cluster instead of ``workers`` processes
     (:class:`gazedrive.parallel.Executor`): the same groups, so the same results.
     """
     executor = Executor(max(1, int(workers)), ray)
     if history is None:
         history = tuple(getattr(make_policy, "history", (1, 1)))
+    if make_env is None:
+        make_env = getattr(make_policy, "make_env", None)
     if not specs:
         return []
     oracle = oracle or asdict(OracleParams())
@@ -318,6 +349,7 @@ def run_groups(
             oracle,
             make_policy,
             tuple(history),
+            make_env,
         )
         for i in starts
     ]
