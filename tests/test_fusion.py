@@ -93,7 +93,7 @@ def test_fusion_options_are_checked():
     with pytest.raises(ValueError, match="needs a map"):
         resolve_config("driver", "d", fusion="floor")
     with pytest.raises(ValueError, match="input gaze"):
-        resolve_config("driver", "d", input="gaze")
+        resolve_config("driver", "d", input="gaze", history=2)
     with pytest.raises(ValueError, match="frame_channels"):
         DriverConfig(frame_channels=6)
 

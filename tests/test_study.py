@@ -34,8 +34,19 @@ def test_variants_pair_each_fusion_with_its_map():
     ]
     same = variants(FusionStudyConfig(fusions=("coverage-loss",), training_map="same"))
     assert same[1].options == {"input": "roadsal", "fusion": "coverage-loss"}
+    both = variants(
+        FusionStudyConfig(fusions=("multiply", "gaze-dropout"), maps=("roadsal", "gaze"))
+    )
+    assert [(v.name, v.folder) for v in both] == [
+        ("Model1", "model1"),
+        ("multiply (RoadSal)", "multiply_roadsal"),
+        ("multiply (true gaze: upper bound)", "multiply_gaze"),
+        ("gaze-dropout (true gaze)", "gaze-dropout_gaze"),
+    ]
     with pytest.raises(ValueError, match="fusions"):
         FusionStudyConfig(fusions=("glue",))
+    with pytest.raises(ValueError, match="maps"):
+        FusionStudyConfig(maps=("glue",))
 
 
 def test_verdict_needs_three_seeds_and_an_interval_clear_of_zero():

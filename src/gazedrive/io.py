@@ -89,7 +89,5 @@ def read_json(path: str | os.PathLike[str], what: str = "JSON file") -> dict[str
     except json.JSONDecodeError as exc:
         raise GazedriveError(f"{path}: invalid JSON in {what} ({exc})") from exc
     if not isinstance(value, dict):
-        raise GazedriveError(
-            f"{path}: {what} must be a JSON object, got {type(value).__name__}"
-        )
+        raise GazedriveError(f"{path}: {what} must be a JSON object, got {type(value).__name__}")
     return value

@@ -13,11 +13,14 @@ examples:
   gazedrive reproduce --out runs/repro                          # data, gaze, RoadSal, Net1
   gazedrive study fusion runs/repro --out runs/repro/study       # every variant, 5 seeds
   gazedrive study fusion runs/repro --out runs/s --seeds 3 --fusions floor two-stream
+  gazedrive study fusion runs/repro --maps roadsal gaze          # + the perfect-gaze bound
   gazedrive study fusion runs/repro --out runs/repro/study       # after a kill: resumes
 
 Trains Model1 and one driver per fusion variant (multiply = the paper's Model2 with
---map roadsal, floor, channel, two-stream with the reproduction's RoadSal or Net1 maps;
-coverage-loss and gaze-dropout with the true gaze maps, used in training only) on
+--maps roadsal, floor, channel, two-stream with each of --maps: the reproduction's RoadSal
+or Net1, or gaze, the true gaze map, which in closed loop is the synthetic driver's map of
+the true state: the perfect-gaze upper bound; coverage-loss and gaze-dropout with the true
+gaze maps, used in training only) on
 RUN_DIR/data, over the same seeds and data order; evaluates each offline (eq. 6 on the test
 episodes) and in closed loop on the held-out tracks; writes OUT/study.json and the table
 OUT/study.md: mean and 95 % t interval over seeds, and the paired difference to Model1.

@@ -27,9 +27,10 @@ from gazedrive.errors import GazedriveError
 from gazedrive.eval import saliency_eval as S
 from gazedrive.eval.closed_loop import evaluate_closed_loop, held_out_seeds
 from gazedrive.eval.offline import ACTIONS, evaluate_run
+from gazedrive.eval.perfect_gaze import policy_for
 from gazedrive.eval.stats import bootstrap_ci, paired_difference
 from gazedrive.io import atomic_path, write_json
-from gazedrive.models.pipeline import Pipeline, RunPolicy
+from gazedrive.models.pipeline import Pipeline
 from gazedrive.parallel import require_ray
 
 DRIVERS = {"Model1": "model1", "Model2": "model2", "Model3": "model3"}
@@ -182,7 +183,7 @@ def closed_loop(
         for seed, r in sorted(runs.items()):
             if folder in r:
                 drives = evaluate_closed_loop(
-                    RunPolicy(r[folder]),
+                    policy_for(r[folder]),
                     tracks,
                     steps,
                     workers,

@@ -7,7 +7,7 @@ are compared with the oracle's. MSE is reported per action and as their mean (eq
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import numpy as np
@@ -15,26 +15,37 @@ import numpy as np
 from gazedrive import constants as K
 from gazedrive.data.frames import history_index
 from gazedrive.data.reader import DatasetReader
+from gazedrive.eval.perfect_gaze import episode_maps
 from gazedrive.models.pipeline import Pipeline
+from gazedrive.models.run_info import RunInfo
 
 ACTIONS = ("steer", "gas", "brake")
 
 
 def predict_episodes(
-    pipeline: Pipeline, reader: DatasetReader, episodes: Iterable[int], batch_size: int = 500
+    pipeline: Pipeline,
+    reader: DatasetReader,
+    episodes: Iterable[int],
+    batch_size: int = 500,
+    maps_of: Callable[[int], np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(predicted, oracle) actions, each (N, 3), over the frames of ``episodes`` (stacked as
-    a drive stacks them for a driver with a frame history)."""
+    a drive stacks them for a driver with a frame history). A driver given the true gaze map
+    gets ``maps_of(episode)``, the episode's maps (N, 96, 96)."""
     predicted, target = [], []
     k, stride = pipeline.history
+    if pipeline.takes_gaze and maps_of is None:
+        raise ValueError("this driver takes the true gaze maps: pass maps_of=")
     for index in episodes:
         episode = reader.load_episode(index)
         speed = episode.table[K.SPEED].to_numpy(np.float32)
+        maps = maps_of(index) if pipeline.takes_gaze else None
         rows = history_index(np.zeros(len(episode.frames)), k, stride) if k > 1 else None
         for start in range(0, len(episode.frames), batch_size):
             window = slice(start, start + batch_size)
             frames = episode.frames[window] if rows is None else episode.frames[rows[window]]
-            predicted.append(pipeline.act(frames, speed[window]))
+            given = None if maps is None else maps[window]
+            predicted.append(pipeline.act(frames, speed[window], given))
         target.append(episode.actions)
     return np.concatenate(predicted), np.concatenate(target)
 
@@ -50,7 +61,11 @@ def mse_table(predicted: np.ndarray, target: np.ndarray) -> dict[str, float]:
 def evaluate_run(
     run: str | Path, reader: DatasetReader, episodes: Iterable[int]
 ) -> dict[str, float]:
-    """Table 1 row of one driver run on the given (test) episodes."""
+    """Table 1 row of one driver run on the given (test) episodes (a perfect-gaze driver with
+    the dataset's own gaze maps of them)."""
     pipeline = Pipeline.from_run(run)
-    predicted, target = predict_episodes(pipeline, reader, list(episodes))
+    info = RunInfo.read(run)
+    predicted, target = predict_episodes(
+        pipeline, reader, list(episodes), maps_of=lambda i: episode_maps(info, reader, i)
+    )
     return {**mse_table(predicted, target), "frames": len(target)}

@@ -29,7 +29,11 @@ import torch.nn.functional as F
 
 from gazedrive.models.autotasksal import attention_from_logits
 
-INPUT_KINDS = ("raw", "roadsal", "autotasksal")
+INPUT_KINDS = ("raw", "roadsal", "autotasksal", "gaze")
+# The input kinds whose map an attention net computes from the frame; ``gaze`` is the true
+# gaze map, given beside the frame (the dataset's maps in training, the synthetic driver's
+# map of the true state in closed loop: the perfect-gaze upper bound).
+NET_INPUTS = ("roadsal", "autotasksal")
 FUSIONS = ("multiply", "floor", "channel", "two-stream", "coverage-loss", "gaze-dropout")
 TRAINING_ONLY_FUSIONS = ("coverage-loss", "gaze-dropout")  # the driving pipeline is raw
 FUSION_CHANNELS = {"channel": 4, "two-stream": 6}  # per frame; 3 for the others
@@ -83,11 +87,17 @@ def attention_map(
     kind: str, low_res: torch.Tensor, size: tuple[int, int] | torch.Size, floor: float = 0.0
 ) -> torch.Tensor:
     """The full-resolution [0, 1] map of a driver input ``kind`` from its attention model's
-    low-resolution output (RoadSal's raw 48×48 map or Net1's logits)."""
+    low-resolution output (RoadSal's raw 48×48 map or Net1's logits), or from the true gaze
+    map (``gaze``)."""
     if kind == "roadsal":
         return roadsal_attention(low_res, size, floor)
     if kind == "autotasksal":
         a = attention_from_logits(low_res, size)
+        return a * (1.0 - floor) + floor if floor else a
+    if kind == "gaze":  # the true map (N, h, w) in [0, 1], as the dataset's salmaps give it
+        a = low_res.float().unsqueeze(1)
+        if tuple(a.shape[-2:]) != tuple(size):
+            a = F.interpolate(a, size=tuple(size), mode="bilinear", align_corners=False)
         return a * (1.0 - floor) + floor if floor else a
     raise ValueError(f"input {kind!r} has no attention map")
 

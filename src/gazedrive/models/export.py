@@ -13,20 +13,39 @@ from gazedrive.io import atomic_path
 from gazedrive.models.pipeline import Pipeline
 
 
+class _Inputs(torch.nn.Module):
+    """The pipeline with only the inputs it takes, in order (the exporter takes no None)."""
+
+    def __init__(self, pipeline: Pipeline) -> None:
+        super().__init__()
+        self.pipeline = pipeline
+
+    def forward(self, frames: torch.Tensor, *given: torch.Tensor) -> torch.Tensor:
+        rest = list(given)
+        speed = rest.pop(0) if self.pipeline.takes_speed else None
+        maps = rest.pop(0) if self.pipeline.takes_gaze else None
+        return self.pipeline(frames, speed, maps)
+
+
 def export_onnx(pipeline: Pipeline, path: Path, opset: int = 17) -> None:
     """Write the pipeline as an ONNX graph: uint8 ``frames`` (N, H, W, 3) — (N, K, H, W, 3)
     for a driver with a frame history of K — (and, for drivers given the speed, float32
-    ``speed`` (N,) in world units/s) → ``actions`` (N, 3)."""
+    ``speed`` (N,) in world units/s; for perfect-gaze drivers, float32 ``gaze_maps``
+    (N, 96, 96) in [0, 1]) → ``actions`` (N, 3)."""
     example: tuple[torch.Tensor, ...] = (torch.zeros(sample_shape(pipeline, 1), dtype=torch.uint8),)
     names, axes = ["frames"], {"frames": {0: "batch"}, "actions": {0: "batch"}}
     if pipeline.takes_speed:
         example += (torch.zeros(1, dtype=torch.float32),)
         names.append("speed")
         axes["speed"] = {0: "batch"}
+    if pipeline.takes_gaze:
+        example += (torch.zeros(1, 96, 96, dtype=torch.float32),)
+        names.append("gaze_maps")
+        axes["gaze_maps"] = {0: "batch"}
     with atomic_path(path) as tmp, warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation notice
         torch.onnx.export(
-            pipeline.eval(),
+            _Inputs(pipeline.eval()).eval(),
             example,
             str(tmp),
             input_names=names,
@@ -42,6 +61,7 @@ def check_onnx(
     path: Path,
     frames: np.ndarray | None = None,
     speed: np.ndarray | None = None,
+    maps: np.ndarray | None = None,
 ) -> float:
     """Max |ONNX Runtime − PyTorch| over the actions of ``frames`` (default: 8 random frames)."""
     try:
@@ -55,9 +75,12 @@ def check_onnx(
     if pipeline.takes_speed:
         speed = rng.uniform(0, 100, len(frames)).astype(np.float32) if speed is None else speed
         feeds["speed"] = np.asarray(speed, np.float32)
+    if pipeline.takes_gaze:
+        maps = rng.uniform(0, 1, (len(frames), 96, 96)).astype(np.float32) if maps is None else maps
+        feeds["gaze_maps"] = np.asarray(maps, np.float32)
     session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     got = session.run(None, feeds)[0]
-    return float(np.abs(got - pipeline.act(frames, speed)).max())
+    return float(np.abs(got - pipeline.act(frames, speed, maps)).max())
 
 
 def sample_shape(pipeline: Pipeline, n: int) -> tuple[int, ...]:

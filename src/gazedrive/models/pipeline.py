@@ -8,6 +8,7 @@ One raw frame (uint8 H×W×3 as the simulator renders it, HUD included) goes thr
     Model1: driver(frame [, speed])
     Model2: driver(frame × roadsal_attention(RoadSal(frame)) [, speed])
     Model3: driver(frame × Net1(frame) [, speed])
+    gaze:   driver(frame × the true gaze map given with it [, speed])  (the perfect-gaze bound)
     → actions clipped to the action space (steer ∈ [-1, 1], gas, brake ∈ [0, 1])
 
 Training builds its inputs with the same functions (:mod:`gazedrive.data.frames` for the
@@ -40,6 +41,7 @@ from gazedrive.errors import GazedriveError
 from gazedrive.models.attention import (
     FUSIONS,
     INPUT_KINDS,
+    NET_INPUTS,
     TRAINING_ONLY_FUSIONS,
     driver_input,
     low_res_attention,
@@ -59,9 +61,10 @@ class Pipeline(nn.Module):
     """uint8 frames (N, H, W, 3) with the HUD (and the speed (N,) for drivers that take
     it) → actions (N, 3), for one driver run.
 
-    ``kind`` is the driver's input: ``raw`` (Model1), ``roadsal`` (Model2) or
-    ``autotasksal`` (Model3); ``attention`` is RoadSal or Net1 (None for raw); ``fusion``
-    how its map enters (:mod:`gazedrive.models.attention`), over ``floor``.
+    ``kind`` is the driver's input: ``raw`` (Model1), ``roadsal`` (Model2),
+    ``autotasksal`` (Model3) or ``gaze`` (the true gaze map, given with each frame as
+    ``maps``); ``attention`` is RoadSal or Net1 (None for raw and gaze); ``fusion`` how the
+    map enters (:mod:`gazedrive.models.attention`), over ``floor``.
     """
 
     def __init__(
@@ -79,9 +82,9 @@ class Pipeline(nn.Module):
         self.camera = camera  # the camera its frames come from (closed loop renders the same)
         if kind not in INPUT_KINDS:
             raise ValueError(f"kind must be one of {', '.join(INPUT_KINDS)}, got {kind!r}")
-        if (kind == "raw") != (attention is None):
+        if (kind in NET_INPUTS) != (attention is not None):
             raise ValueError(
-                f"kind {kind!r} {'takes no' if kind == 'raw' else 'needs an'} attention model"
+                f"kind {kind!r} {'needs an' if kind in NET_INPUTS else 'takes no'} attention model"
             )
         if fusion not in FUSIONS or fusion in TRAINING_ONLY_FUSIONS:
             raise ValueError(
@@ -92,6 +95,7 @@ class Pipeline(nn.Module):
         self.floor = float(floor)
         self.driver = driver.eval()
         self.takes_speed = bool(driver.config.speed_input)  # the driver's second input
+        self.takes_gaze = kind == "gaze"  # the true gaze map (N, 96, 96) with each frame
         # Frames per sample and the steps between them (1, 1: one frame, the paper's driver).
         self.history = (int(driver.config.history), int(driver.config.history_stride))
         self.attention = attention.eval() if attention is not None else None
@@ -124,7 +128,7 @@ class Pipeline(nn.Module):
             raise GazedriveError(
                 f"{run / WEIGHTS_FILE}: holds a {type(driver).__name__}, expected the driver"
             )
-        attention = None if kind == "raw" else load_model(run / ATTENTION_FILE)
+        attention = load_model(run / ATTENTION_FILE) if kind in NET_INPUTS else None
         expected = ATTENTION_CLASSES.get(kind)
         if attention is not None and type(attention).__name__ != expected:
             raise GazedriveError(
@@ -145,9 +149,9 @@ class Pipeline(nn.Module):
         """uint8 (N, H, W, 3) → float (N, 3, 96, 96) in [0, 1], HUD rows zero."""
         return resize_to_model(frames.permute(0, 3, 1, 2).float() * self.row_keep) * (1.0 / 255.0)
 
-    def model_input(self, frames: torch.Tensor) -> torch.Tensor:
-        """What the driver sees: masked, scaled and (Model2/3) attention-multiplied frames;
-        with a frame history, each of the K frames so, stacked on the channels."""
+    def model_input(self, frames: torch.Tensor, maps: torch.Tensor | None = None) -> torch.Tensor:
+        """What the driver sees: masked, scaled and (Model2/3, gaze) map-fused frames; with a
+        frame history, each of the K frames so, stacked on the channels."""
         k = self.history[0]
         if k > 1:
             frames = frames.reshape(-1, *frames.shape[2:])  # (N, K, H, W, 3) → (N·K, H, W, 3)
@@ -155,18 +159,38 @@ class Pipeline(nn.Module):
         if self.attention is not None:
             low = low_res_attention(self.kind, self.attention, x)
             x = driver_input(self.kind, x, low, self.floor, self.fusion)
+        elif self.takes_gaze:
+            if maps is None:
+                raise ValueError("this driver drives with the true gaze map: pass maps=")
+            x = driver_input(self.kind, x, maps, self.floor, self.fusion)
         return stack_history(x, k)
 
-    def forward(self, frames: torch.Tensor, speed: torch.Tensor | None = None) -> torch.Tensor:
-        actions = self.driver(self.model_input(frames), speed if self.takes_speed else None)
+    def forward(
+        self,
+        frames: torch.Tensor,
+        speed: torch.Tensor | None = None,
+        maps: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        x = self.model_input(frames, maps)
+        actions = self.driver(x, speed if self.takes_speed else None)
         return torch.maximum(torch.minimum(actions, self.high), self.low)
 
     @torch.inference_mode()
-    def act(self, frames: np.ndarray, speed: np.ndarray | float | None = None) -> np.ndarray:
-        """numpy uint8 (H, W, 3) or (N, H, W, 3) [+ speed () or (N,)] → float32 actions (3,)
-        or (N, 3)."""
+    def act(
+        self,
+        frames: np.ndarray,
+        speed: np.ndarray | float | None = None,
+        maps: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """numpy uint8 (H, W, 3) or (N, H, W, 3) [+ speed () or (N,)] [+ the true gaze maps
+        (96, 96) or (N, 96, 96) in [0, 1], for a gaze driver] → float32 actions (3,) or
+        (N, 3)."""
         batch, single = self.frames_batch(frames)
-        out = self(batch, speed_batch(speed, len(batch), self.takes_speed)).numpy()
+        out = self(
+            batch,
+            speed_batch(speed, len(batch), self.takes_speed),
+            maps_batch(maps, len(batch), self.takes_gaze),
+        ).numpy()
         return out[0] if single else out
 
     def frames_batch(self, frames: np.ndarray) -> tuple[torch.Tensor, bool]:
@@ -213,6 +237,19 @@ def speed_batch(speed: np.ndarray | float | None, n: int, needed: bool) -> torch
     return torch.from_numpy(s)
 
 
+def maps_batch(maps: np.ndarray | None, n: int, needed: bool) -> torch.Tensor | None:
+    """The maps argument of :meth:`Pipeline.act` as a float32 (n, h, w) tensor, or None."""
+    if not needed:
+        return None
+    if maps is None:
+        raise ValueError("this driver drives with the true gaze map: pass maps=")
+    m = np.array(maps, np.float32)
+    m = m[None] if m.ndim == 2 else m
+    if m.ndim != 3 or len(m) != n or not np.all(np.isfinite(m)):
+        raise ValueError(f"expected {n} finite gaze map(s) (h, w), got {np.shape(maps)}")
+    return torch.from_numpy(m)
+
+
 class RunPolicy:
     """A driver run as a picklable policy factory for closed loop (``sim.lockstep.run_groups``):
     each worker process calls it once and gets ``Pipeline.act`` (frames, speeds → actions),
@@ -220,8 +257,14 @@ class RunPolicy:
 
     def __init__(self, run: str | Path) -> None:
         self.run = str(run)
+        info = RunInfo.read(run)
+        if info.input == "gaze" and info.fusion not in TRAINING_ONLY_FUSIONS:
+            raise GazedriveError(
+                f"{info.source}: this driver drives with the true gaze map; its closed-loop "
+                "policy is gazedrive.eval.perfect_gaze.PerfectGazePolicy"
+            )
         # The frames per sample its policy takes: run_groups stacks them per drive.
-        self.history = RunInfo.read(run).frame_history
+        self.history = info.frame_history
 
     def __call__(self):
         import multiprocessing

@@ -28,13 +28,15 @@ from gazedrive.data.reader import DatasetReader
 from gazedrive.errors import GazedriveError
 from gazedrive.eval.closed_loop import evaluate_closed_loop, held_out_seeds, summarise
 from gazedrive.eval.offline import evaluate_run
+from gazedrive.eval.perfect_gaze import policy_for
 from gazedrive.eval.stats import paired_difference, t_interval
 from gazedrive.io import read_json, write_json
 from gazedrive.models.attention import FUSIONS, TRAINING_ONLY_FUSIONS
-from gazedrive.models.pipeline import RunPolicy
 from gazedrive.report.study_table import study_markdown
 
 BASELINE = "Model1"
+MAP_SOURCES = ("roadsal", "autotasksal", "gaze")
+MAP_LABELS = {"roadsal": "RoadSal", "autotasksal": "Net1", "gaze": "true gaze"}
 STUDY_FILE = "study.json"
 METRICS = ("mse", "reward", "lap_fraction", "laps_finished")
 
@@ -54,17 +56,19 @@ class FusionStudyConfig(StageConfig):
         default=FUSIONS,
         metadata={"help": "the fusion variants to train beside Model1", "choices": FUSIONS},
     )
-    map: str = field(
-        default="roadsal",
+    maps: tuple[str, ...] = field(
+        default=("roadsal",),
         metadata={
-            "help": "the map of the input-time fusions: the reproduction's RoadSal or Net1",
-            "choices": ("roadsal", "autotasksal"),
+            "help": "the maps of the input-time fusions, one row per fusion and map: the "
+            "reproduction's RoadSal, Net1 or SalFCN, or gaze: the true gaze map (the "
+            "perfect-gaze upper bound, driving with the synthetic driver's map of the true state)",
+            "choices": MAP_SOURCES,
         },
     )
     training_map: str = field(
         default="gaze",
         metadata={
-            "help": "the map of the training-only fusions: the true gaze maps, or --map's",
+            "help": "the map of the training-only fusions: the true gaze maps, or each of --maps'",
             "choices": ("gaze", "same"),
         },
     )
@@ -84,9 +88,13 @@ class FusionStudyConfig(StageConfig):
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "fusions", tuple(self.fusions))
+        object.__setattr__(self, "maps", tuple(self.maps))
         unknown = [f for f in self.fusions if f not in FUSIONS]
         if unknown:
             raise ValueError(f"fusions must be among {', '.join(FUSIONS)}, got {unknown}")
+        unknown = [m for m in self.maps if m not in MAP_SOURCES]
+        if unknown or not self.maps:
+            raise ValueError(f"maps must be among {', '.join(MAP_SOURCES)}, got {list(self.maps)}")
 
 
 @dataclass(frozen=True)
@@ -97,13 +105,19 @@ class Variant:
 
 
 def variants(config: FusionStudyConfig) -> list[Variant]:
-    """Model1, then one row per fusion with the map it uses."""
+    """Model1, then one row per input-time fusion and map, then the training-only fusions
+    (with the true gaze maps, or with each of the maps)."""
     rows = [Variant(BASELINE, "model1", {"input": "raw"})]
+    pairs = [(f, m) for m in config.maps for f in config.fusions if f not in TRAINING_ONLY_FUSIONS]
     for fusion in config.fusions:
-        source = config.map
-        if fusion in TRAINING_ONLY_FUSIONS and config.training_map == "gaze":
-            source = "gaze"
-        label = {"roadsal": "RoadSal", "autotasksal": "Net1", "gaze": "true gaze"}[source]
+        if fusion in TRAINING_ONLY_FUSIONS:
+            nets = [m for m in config.maps if m != "gaze"]
+            sources = nets if config.training_map == "same" and nets else ["gaze"]
+            pairs += [(fusion, source) for source in sources]
+    for fusion, source in pairs:
+        label = MAP_LABELS[source]
+        if source == "gaze" and fusion not in TRAINING_ONLY_FUSIONS:
+            label = "true gaze: upper bound"
         rows.append(
             Variant(
                 f"{fusion} ({label})", f"{fusion}_{source}", {"input": source, "fusion": fusion}
@@ -172,7 +186,7 @@ def _evaluated(run: Path, reader, test, seeds, config: FusionStudyConfig) -> dic
         return read_json(cache, "a study evaluation")
     offline = evaluate_run(run, reader, test)
     drives = evaluate_closed_loop(
-        RunPolicy(run),
+        policy_for(run),
         seeds,
         config.max_steps,
         config.workers,

@@ -23,8 +23,9 @@ from gazedrive.train.schedules import OPTIMIZERS
 
 TASKS = ("roadsal", "driver", "autotasksal", "salfcn")
 # The map sources a driver can be trained with: the attention nets, or the true gaze maps of
-# the dataset's salmaps (only where gaze shapes training alone: the training-only fusions).
-TRAIN_INPUTS = (*INPUT_KINDS, "gaze")
+# the dataset's salmaps (with an input-time fusion: the perfect-gaze upper bound, which drives
+# with the synthetic driver's map of the true state).
+TRAIN_INPUTS = INPUT_KINDS
 PRECISIONS = ("auto", "fp32", "bf16")
 
 TASK_DEFAULTS: dict[str, dict[str, Any]] = {
@@ -97,7 +98,9 @@ class TrainConfig(StageConfig):
         default="raw",
         metadata={
             "help": "raw frames (Model1), × RoadSal map (Model2), × Net1 map (Model3); "
-            "gaze: the dataset's true gaze maps (with --fusion coverage-loss or gaze-dropout)",
+            "gaze: the dataset's true gaze maps (with coverage-loss or gaze-dropout they shape "
+            "training only; with the other fusions the driver is the perfect-gaze upper "
+            "bound, given the synthetic gaze map of the true state when it drives)",
             "choices": TRAIN_INPUTS,
             "tasks": ("driver",),
         },
@@ -411,9 +414,9 @@ class TrainConfig(StageConfig):
                 f"--fusion {self.fusion} needs a map: --input roadsal, autotasksal or gaze",
             ),
             (
-                self.input != "gaze" or self.fusion in TRAINING_ONLY_FUSIONS,
-                "--input gaze (the true gaze maps) is for --fusion coverage-loss or "
-                "gaze-dropout: a driver fed the true map would need it when driving",
+                self.input != "gaze" or self.fusion in TRAINING_ONLY_FUSIONS or self.history == 1,
+                "--input gaze with an input-time fusion (the perfect-gaze bound) takes one "
+                "frame per sample: --history 1",
             ),
         ]
         for ok, message in checks:

@@ -135,7 +135,7 @@ class DriverTask(Task):
         self.resolved: dict[str, Any] = {}
         if self.kind in ("roadsal", "autotasksal"):
             self._load_attention(config)
-        elif self.kind == "gaze":  # the true gaze maps, for the training-only fusions
+        elif self.kind == "gaze":  # the true gaze maps: in the loss, or beside the frame
             reader = DatasetReader(config.data)
             salmaps = SalmapsReader(reader.root, config.salmaps)
             for name, data in (("fit", self.fit_data), ("val", self.val_data)):
@@ -259,8 +259,9 @@ def driver_input(
     if k > 1:
         frames = frames.reshape(-1, *frames.shape[2:])
         attn = None if attn is None else attn.reshape(-1, *attn.shape[2:])
-    if kind == "gaze":  # the true map shapes training only: the driver sees the raw frame
-        kind = "raw"
+    if kind == "gaze":  # the true map: fused into the input (perfect-gaze bound) or loss only
+        attn = batch["gaze"] if fusion not in TRAINING_ONLY_FUSIONS else None
+        kind = "gaze" if attn is not None else "raw"
     x = attention_driver_input(kind, frames_to_input(frames), attn, floor, fusion)
     return stack_history(x, k)
 
