@@ -13,6 +13,7 @@ import torch
 from fixtures.training import salmaps_dataset, trained
 from gazedrive.data.reader import DatasetReader
 from gazedrive.models import losses as L
+from gazedrive.models.attention import attention_map
 from gazedrive.models.driver import Driver, DriverConfig, gaze_dropout
 from gazedrive.models.export import export_onnx
 from gazedrive.models.io import ATTENTION_FILE
@@ -89,6 +90,18 @@ def test_two_streams_with_equal_towers_and_a_blank_map_are_one_stream():
         torch.testing.assert_close(two(torch.cat([x, x], 1)), one(x), atol=1e-6, rtol=0)
 
 
+def test_salfcn_map_is_its_density_over_its_peak():
+    # A 2×2 log density with probabilities 0.4, 0.3, 0.2, 0.1 → map 1, 0.75, 0.5, 0.25 (no
+    # upsampling at the same size); the floor lifts it to α + (1 − α)·map.
+    density = torch.tensor([[[0.4, 0.3], [0.2, 0.1]]])
+    got = attention_map("salfcn", density.log(), (2, 2))[0, 0]
+    torch.testing.assert_close(got, torch.tensor([[1.0, 0.75], [0.5, 0.25]]))
+    lifted = attention_map("salfcn", density.log(), (2, 2), floor=0.2)[0, 0]
+    torch.testing.assert_close(lifted, 0.2 + 0.8 * got)
+    with pytest.raises(ValueError, match="salfcn needs --salfcn"):
+        resolve_config("driver", "d", input="salfcn")
+
+
 def test_fusion_options_are_checked():
     with pytest.raises(ValueError, match="needs a map"):
         resolve_config("driver", "d", fusion="floor")
@@ -110,6 +123,7 @@ VARIANTS = [
     ("floor", "roadsal"),
     ("channel", "roadsal"),
     ("two-stream", "autotasksal"),
+    ("multiply", "salfcn"),
     ("coverage-loss", "gaze"),
     ("gaze-dropout", "roadsal"),
 ]
@@ -119,6 +133,7 @@ def train_variant(data, tmp_path_factory, fusion: str, source: str):
     maps = {
         "roadsal": {"roadsal": str(trained("roadsal", data, tmp_path_factory))},
         "autotasksal": {"net1": str(trained("net1", data, tmp_path_factory))},
+        "salfcn": {"salfcn": str(trained("salfcn", data, tmp_path_factory))},
         "gaze": {},
     }[source]
     config = resolve_config(

@@ -47,6 +47,13 @@ def test_variants_pair_each_fusion_with_its_map():
         FusionStudyConfig(fusions=("glue",))
     with pytest.raises(ValueError, match="maps"):
         FusionStudyConfig(maps=("glue",))
+    extra = variants(
+        FusionStudyConfig(fusions=("multiply",), rows=("two-stream:salfcn", "multiply:roadsal"))
+    )
+    assert [v.folder for v in extra] == ["model1", "multiply_roadsal", "two-stream_salfcn"]
+    assert extra[2].options == {"input": "salfcn", "fusion": "two-stream"}
+    with pytest.raises(ValueError, match="FUSION:MAP"):
+        FusionStudyConfig(rows=("multiply-salfcn",))
 
 
 def test_verdict_needs_three_seeds_and_an_interval_clear_of_zero():

@@ -8,7 +8,8 @@ maximum (peak 1, like the eq. 1 targets), lift it to ``floor + (1 − floor)·ma
 pixels keep half their value; a floor keeps the rest of the frame dimmed, not erased (the
 driver's ``--roadsal-floor``). Net1's map (Model3) is its sigmoid attention, computed from
 its low-resolution logits (:func:`gazedrive.models.autotasksal.attention_from_logits`);
-the floor lifts it the same way.
+the floor lifts it the same way. SalFCN's (beyond the paper) is its 48×48 density, divided
+by its per-frame maximum and upsampled as RoadSal's.
 
 How the map enters the driver (``fusion``, beyond the paper; the study of issue 15):
 
@@ -29,11 +30,11 @@ import torch.nn.functional as F
 
 from gazedrive.models.autotasksal import attention_from_logits
 
-INPUT_KINDS = ("raw", "roadsal", "autotasksal", "gaze")
+INPUT_KINDS = ("raw", "roadsal", "autotasksal", "salfcn", "gaze")
 # The input kinds whose map an attention net computes from the frame; ``gaze`` is the true
 # gaze map, given beside the frame (the dataset's maps in training, the synthetic driver's
 # map of the true state in closed loop: the perfect-gaze upper bound).
-NET_INPUTS = ("roadsal", "autotasksal")
+NET_INPUTS = ("roadsal", "autotasksal", "salfcn")
 FUSIONS = ("multiply", "floor", "channel", "two-stream", "coverage-loss", "gaze-dropout")
 TRAINING_ONLY_FUSIONS = ("coverage-loss", "gaze-dropout")  # the driving pipeline is raw
 FUSION_CHANNELS = {"channel": 4, "two-stream": 6}  # per frame; 3 for the others
@@ -91,6 +92,8 @@ def attention_map(
     map (``gaze``)."""
     if kind == "roadsal":
         return roadsal_attention(low_res, size, floor)
+    if kind == "salfcn":  # its 48×48 log density → a peak-1 map, as RoadSal's
+        return roadsal_attention(torch.exp(low_res.float()), size, floor)
     if kind == "autotasksal":
         a = attention_from_logits(low_res, size)
         return a * (1.0 - floor) + floor if floor else a
@@ -103,8 +106,9 @@ def attention_map(
 
 
 def low_res_attention(kind: str, model: torch.nn.Module, x: torch.Tensor) -> torch.Tensor:
-    """What :func:`attention_map` finishes: RoadSal's raw output, or Net1's logits."""
-    return model(x) if kind == "roadsal" else model.logits(x)
+    """What :func:`attention_map` finishes: RoadSal's raw output, SalFCN's log density, or
+    Net1's logits."""
+    return model.logits(x) if kind == "autotasksal" else model(x)
 
 
 def driver_input(

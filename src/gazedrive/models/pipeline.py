@@ -8,6 +8,7 @@ One raw frame (uint8 H×W×3 as the simulator renders it, HUD included) goes thr
     Model1: driver(frame [, speed])
     Model2: driver(frame × roadsal_attention(RoadSal(frame)) [, speed])
     Model3: driver(frame × Net1(frame) [, speed])
+    salfcn: driver(frame × SalFCN map(frame) [, speed])             (beyond the paper)
     gaze:   driver(frame × the true gaze map given with it [, speed])  (the perfect-gaze bound)
     → actions clipped to the action space (steer ∈ [-1, 1], gas, brake ∈ [0, 1])
 
@@ -54,7 +55,7 @@ from gazedrive.models.run_info import RunInfo
 
 ACTION_LOW = (-1.0, 0.0, 0.0)
 ACTION_HIGH = (1.0, 1.0, 1.0)
-ATTENTION_CLASSES = {"roadsal": "RoadSal", "autotasksal": "Net1"}
+ATTENTION_CLASSES = {"roadsal": "RoadSal", "autotasksal": "Net1", "salfcn": "SalFCN"}
 
 
 class Pipeline(nn.Module):

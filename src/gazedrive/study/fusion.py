@@ -9,10 +9,13 @@ t interval over seeds and its paired difference to Model1 (same seed), with Stud
 the honest interval at 5 seeds (:mod:`gazedrive.eval.stats`).
 
 A variant is a fusion and the map it uses: the input-time fusions (multiply, floor,
-channel, two-stream) take the reproduction's RoadSal (``--map roadsal``) or Net1 maps;
-the training-only ones (coverage-loss, gaze-dropout) take the true gaze maps by default,
-as their papers do, and drive from raw frames. Every run folder, and every run's
-evaluation, is kept under ``OUT/``, so a killed study continues where it stopped.
+channel, two-stream) take each of ``--maps``: the reproduction's RoadSal, Net1 or SalFCN,
+or ``gaze``, the true gaze map — in closed loop the synthetic driver's map of the true
+state (:mod:`gazedrive.eval.perfect_gaze`): the perfect-gaze upper bound. The training-only
+ones (coverage-loss, gaze-dropout) take the true gaze maps by default, as their papers do,
+and drive from raw frames. ``--rows fusion:map ...`` adds single rows beyond that grid.
+Every run folder, and every run's evaluation, is kept under ``OUT/``, so a killed study
+continues where it stopped; a study rerun with more rows reuses the runs it already has.
 """
 
 from __future__ import annotations
@@ -35,8 +38,14 @@ from gazedrive.models.attention import FUSIONS, TRAINING_ONLY_FUSIONS
 from gazedrive.report.study_table import study_markdown
 
 BASELINE = "Model1"
-MAP_SOURCES = ("roadsal", "autotasksal", "gaze")
-MAP_LABELS = {"roadsal": "RoadSal", "autotasksal": "Net1", "gaze": "true gaze"}
+MAP_SOURCES = ("roadsal", "autotasksal", "salfcn", "gaze")
+MAP_LABELS = {"roadsal": "RoadSal", "autotasksal": "Net1", "salfcn": "SalFCN", "gaze": "true gaze"}
+# The reproduction's run folder (runs/seed_<s>/<name>) and TrainConfig option of each net.
+MAP_RUNS = {
+    "roadsal": ("roadsal", "roadsal"),
+    "autotasksal": ("net1", "net1"),
+    "salfcn": ("salfcn", "salfcn"),
+}
 STUDY_FILE = "study.json"
 METRICS = ("mse", "reward", "lap_fraction", "laps_finished")
 
@@ -63,6 +72,14 @@ class FusionStudyConfig(StageConfig):
             "reproduction's RoadSal, Net1 or SalFCN, or gaze: the true gaze map (the "
             "perfect-gaze upper bound, driving with the synthetic driver's map of the true state)",
             "choices": MAP_SOURCES,
+        },
+    )
+    rows: tuple[str, ...] = field(
+        default=(),
+        metadata={
+            "metavar": "FUSION:MAP",
+            "help": "extra rows beyond --fusions × --maps, each FUSION:MAP "
+            "(e.g. multiply:gaze two-stream:salfcn)",
         },
     )
     training_map: str = field(
@@ -92,6 +109,14 @@ class FusionStudyConfig(StageConfig):
         unknown = [f for f in self.fusions if f not in FUSIONS]
         if unknown:
             raise ValueError(f"fusions must be among {', '.join(FUSIONS)}, got {unknown}")
+        object.__setattr__(self, "rows", tuple(self.rows))
+        for row in self.rows:
+            fusion, _, source = row.partition(":")
+            if fusion not in FUSIONS or source not in MAP_SOURCES:
+                raise ValueError(
+                    f"rows must be FUSION:MAP with a fusion among {', '.join(FUSIONS)} and a "
+                    f"map among {', '.join(MAP_SOURCES)}, got {row!r}"
+                )
         unknown = [m for m in self.maps if m not in MAP_SOURCES]
         if unknown or not self.maps:
             raise ValueError(f"maps must be among {', '.join(MAP_SOURCES)}, got {list(self.maps)}")
@@ -106,7 +131,7 @@ class Variant:
 
 def variants(config: FusionStudyConfig) -> list[Variant]:
     """Model1, then one row per input-time fusion and map, then the training-only fusions
-    (with the true gaze maps, or with each of the maps)."""
+    (with the true gaze maps, or with each of the maps), then ``rows`` not already there."""
     rows = [Variant(BASELINE, "model1", {"input": "raw"})]
     pairs = [(f, m) for m in config.maps for f in config.fusions if f not in TRAINING_ONLY_FUSIONS]
     for fusion in config.fusions:
@@ -114,6 +139,10 @@ def variants(config: FusionStudyConfig) -> list[Variant]:
             nets = [m for m in config.maps if m != "gaze"]
             sources = nets if config.training_map == "same" and nets else ["gaze"]
             pairs += [(fusion, source) for source in sources]
+    for row in config.rows:
+        fusion, _, source = row.partition(":")
+        if (fusion, source) not in pairs:
+            pairs.append((fusion, source))
     for fusion, source in pairs:
         label = MAP_LABELS[source]
         if source == "gaze" and fusion not in TRAINING_ONLY_FUSIONS:
@@ -127,16 +156,16 @@ def variants(config: FusionStudyConfig) -> list[Variant]:
 
 
 def attention_links(root: Path, seed: int, source: str) -> dict[str, str]:
-    """The reproduction's RoadSal / Net1 run for a seed (its own, else seed 0's)."""
-    if source not in ("roadsal", "autotasksal"):
+    """The reproduction's RoadSal / Net1 / SalFCN run for a seed (its own, else seed 0's)."""
+    if source not in MAP_RUNS:
         return {}
-    name = "roadsal" if source == "roadsal" else "net1"
+    name, option = MAP_RUNS[source]
     for candidate in (root / "runs" / f"seed_{seed}" / name, root / "runs" / "seed_0" / name):
         if (candidate / "weights.safetensors").is_file():
-            return {"roadsal" if source == "roadsal" else "net1": str(candidate)}
+            return {option: str(candidate)}
     raise GazedriveError(
         f"{root / 'runs'}: no trained {name} run for seed {seed} or seed 0 "
-        "(run `gazedrive reproduce` first, or study with --map of a model it trained)"
+        "(run `gazedrive reproduce` first, or study with --maps of a model it trained)"
     )
 
 

@@ -97,7 +97,8 @@ class TrainConfig(StageConfig):
     input: str = field(
         default="raw",
         metadata={
-            "help": "raw frames (Model1), × RoadSal map (Model2), × Net1 map (Model3); "
+            "help": "raw frames (Model1), × RoadSal map (Model2), × Net1 map (Model3), "
+            "× SalFCN map (the saliency model that beats the mean map); "
             "gaze: the dataset's true gaze maps (with coverage-loss or gaze-dropout they shape "
             "training only; with the other fusions the driver is the perfect-gaze upper "
             "bound, given the synthetic gaze map of the true state when it drives)",
@@ -152,6 +153,14 @@ class TrainConfig(StageConfig):
         default=None,
         metadata={
             "help": "AutoTaskSal run folder (--input autotasksal)",
+            "metavar": "RUN",
+            "tasks": ("driver",),
+        },
+    )
+    salfcn: str | None = field(
+        default=None,
+        metadata={
+            "help": "SalFCN run folder (--input salfcn: `gazedrive train salfcn`)",
             "metavar": "RUN",
             "tasks": ("driver",),
         },
@@ -388,6 +397,8 @@ class TrainConfig(StageConfig):
             raise ValueError(
                 "--input autotasksal needs --net1 RUN (a `gazedrive train autotasksal` run)"
             )
+        if self.task == "driver" and self.input == "salfcn" and not self.salfcn:
+            raise ValueError("--input salfcn needs --salfcn RUN (a `gazedrive train salfcn` run)")
         if self.task == "autotasksal" and not self.net2:
             raise ValueError(
                 "autotasksal needs --net2 RUN (a trained Model1: `train driver --input raw`)"
@@ -411,7 +422,7 @@ class TrainConfig(StageConfig):
             ),
             (
                 self.fusion == "multiply" or self.input != "raw",
-                f"--fusion {self.fusion} needs a map: --input roadsal, autotasksal or gaze",
+                f"--fusion {self.fusion} needs a map: --input roadsal, autotasksal, salfcn or gaze",
             ),
             (
                 self.input != "gaze" or self.fusion in TRAINING_ONLY_FUSIONS or self.history == 1,

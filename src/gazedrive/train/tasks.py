@@ -22,6 +22,7 @@ from gazedrive.data.salmaps import SalmapsReader
 from gazedrive.errors import GazedriveError
 from gazedrive.models import losses as L
 from gazedrive.models.attention import (
+    NET_INPUTS,
     TRAINING_ONLY_FUSIONS,
     attention_map,
     fusion_channels,
@@ -133,7 +134,7 @@ class DriverTask(Task):
         )
         self.attention: nn.Module | None = None
         self.resolved: dict[str, Any] = {}
-        if self.kind in ("roadsal", "autotasksal"):
+        if self.kind in NET_INPUTS:
             self._load_attention(config)
         elif self.kind == "gaze":  # the true gaze maps: in the loss, or beside the frame
             reader = DatasetReader(config.data)
@@ -164,9 +165,11 @@ class DriverTask(Task):
             self.metric_keys = (*self.metric_keys, "coverage_loss")
 
     def _load_attention(self, config: TrainConfig) -> None:
-        """The frozen RoadSal / Net1, and its low-resolution output for every frame."""
-        source = Path(config.roadsal if self.kind == "roadsal" else config.net1)
-        expected = RoadSal if self.kind == "roadsal" else Net1
+        """The frozen RoadSal / Net1 / SalFCN, and its low-resolution output for every frame."""
+        source = Path(
+            {"roadsal": config.roadsal, "autotasksal": config.net1}.get(self.kind, config.salfcn)
+        )
+        expected = {"roadsal": RoadSal, "autotasksal": Net1, "salfcn": SalFCN}[self.kind]
         self.attention = load_model(source / WEIGHTS_FILE)
         if not isinstance(self.attention, expected):
             raise GazedriveError(
@@ -271,7 +274,13 @@ def precompute_attention(model: nn.Module, frames: torch.Tensor, batch_size: int
     """Low-resolution attention for every frame, once: RoadSal's raw 48×48 output or Net1's
     logits; :func:`driver_input` finishes them per batch exactly as the Pipeline does."""
     model = model.eval()
-    kind = "autotasksal" if isinstance(model, Net1) else "roadsal"
+    kind = (
+        "autotasksal"
+        if isinstance(model, Net1)
+        else "salfcn"
+        if isinstance(model, SalFCN)
+        else "roadsal"
+    )
     outputs = []
     for start in range(0, len(frames), batch_size):
         x = frames_to_input(frames[start : start + batch_size])
