@@ -11,7 +11,7 @@ import pytest
 
 from fixtures.training import salmaps_dataset, trained
 from gazedrive.report.study_table import study_markdown, verdict
-from gazedrive.study.fusion import FusionStudyConfig, study_fusion, variants
+from gazedrive.study.fusion import FusionStudyConfig, study_fusion, summarise_study, variants
 
 
 @pytest.fixture(scope="module")
@@ -54,6 +54,32 @@ def test_variants_pair_each_fusion_with_its_map():
     assert extra[2].options == {"input": "salfcn", "fusion": "two-stream"}
     with pytest.raises(ValueError, match="FUSION:MAP"):
         FusionStudyConfig(rows=("multiply-salfcn",))
+
+
+def test_the_perfect_gaze_bound_is_paired_against_each_net_map():
+    config = FusionStudyConfig(seeds=3, fusions=("multiply",), maps=("roadsal", "gaze"))
+    rows = variants(config)
+
+    def runs(rewards):
+        return [
+            {"seed": s, "mse": 0.1, "reward": r, "lap_fraction": 0.5, "laps_finished": 1}
+            for s, r in enumerate(rewards)
+        ]
+
+    results = {
+        "Model1": runs([500.0, 600.0, 700.0]),
+        "multiply (RoadSal)": runs([400.0, 450.0, 650.0]),
+        "multiply (true gaze: upper bound)": runs([700.0, 800.0, 750.0]),
+    }
+    summary = summarise_study(results, config, rows)
+    [(name, diff)] = summary["bounds"].items()
+    assert name == "multiply (true gaze: upper bound) − multiply (RoadSal)"
+    # per seed 300, 350, 100: mean 250, sd 132.29, t(2) 4.303 → ± 328.6
+    assert diff["reward"]["mean"] == pytest.approx(250.0)
+    assert diff["reward"]["high"] - diff["reward"]["mean"] == pytest.approx(
+        4.302653 * 132.2876 / 3**0.5, rel=1e-4
+    )
+    assert "perfect gaze − attention net" in study_markdown(summary)
 
 
 def test_verdict_needs_three_seeds_and_an_interval_clear_of_zero():

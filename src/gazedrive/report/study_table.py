@@ -46,8 +46,30 @@ def study_caption(summary: dict) -> str:
     )
 
 
+BOUND_HEADER = ["perfect gaze − attention net", "MSE", "reward", "laps"]
+
+
+def bound_rows(summary: dict) -> list[list[str]]:
+    """The perfect-gaze bound against each attention net, per fusion: paired difference and
+    verdict (lower MSE, more reward and laps are better)."""
+    rows = []
+    for name, diff in summary.get("bounds", {}).items():
+        row = [name]
+        for key, digits, lower in COLUMNS:
+            row.append(f"{cell(diff[key], digits)} ({verdict(diff[key], lower)})")
+        rows.append(row)
+    return rows
+
+
+def markdown_table(header: list[str], rows: list[list[str]]) -> list[str]:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    return lines + ["| " + " | ".join(row) + " |" for row in rows]
+
+
 def study_markdown(summary: dict) -> str:
-    lines = [study_caption(summary), "", "| " + " | ".join(HEADER) + " |"]
-    lines.append("|" + "---|" * len(HEADER))
-    lines += ["| " + " | ".join(row) + " |" for row in study_rows(summary)]
+    lines = [study_caption(summary), "", *markdown_table(HEADER, study_rows(summary))]
+    bounds = bound_rows(summary)
+    if bounds:
+        lines += ["", "The perfect-gaze bound against each attention net (paired by seed):", ""]
+        lines += markdown_table(BOUND_HEADER, bounds)
     return "\n".join(lines) + "\n"

@@ -202,7 +202,7 @@ def study_fusion(
             )
             fit(train, run, overwrite=run.exists(), progress=False)
         results[variant.name].append({"seed": seed, **_evaluated(run, reader, test, seeds, config)})
-    summary = summarise_study(results, config)
+    summary = summarise_study(results, config, rows)
     write_json(out / STUDY_FILE, summary)
     (out / "study.md").write_text(study_markdown(summary))
     return summary
@@ -235,23 +235,43 @@ def _evaluated(run: Path, reader, test, seeds, config: FusionStudyConfig) -> dic
     return row
 
 
-def summarise_study(results: dict[str, list[dict]], config: FusionStudyConfig) -> dict:
+def summarise_study(
+    results: dict[str, list[dict]],
+    config: FusionStudyConfig,
+    rows: list[Variant] | None = None,
+) -> dict:
     """Per variant: the seeds' rows, mean and t interval per metric, paired difference to
-    Model1 (same seeds)."""
+    Model1 (same seeds). ``bounds``: for each fusion studied with both the true gaze map and
+    an attention net's map, the paired difference true gaze − net (how much the perfect map
+    would add: the attention model's share of the gap)."""
     base = {r["seed"]: r for r in results[BASELINE]}
     table = {}
-    for name, rows in results.items():
-        entry = {"per_seed": rows}
+    for name, per_seed in results.items():
+        entry = {"per_seed": per_seed}
         for key in METRICS:
-            entry[key] = t_interval(np.array([r[key] for r in rows], float)).as_dict()
+            entry[key] = t_interval(np.array([r[key] for r in per_seed], float)).as_dict()
         if name != BASELINE:
-            pairs = [(r, base[r["seed"]]) for r in rows if r["seed"] in base]
-            entry["minus_model1"] = {
-                key: paired_difference(
-                    np.array([a[key] for a, _ in pairs], float),
-                    np.array([b[key] for _, b in pairs], float),
-                ).as_dict()
-                for key in METRICS
-            }
+            entry["minus_model1"] = _paired(per_seed, base)
         table[name] = entry
-    return {"config": asdict(config), "seeds": config.seeds, "table": table}
+    bounds = {}
+    for bound in rows or []:
+        if bound.options.get("input") != "gaze" or bound.options["fusion"] in TRAINING_ONLY_FUSIONS:
+            continue
+        for net in rows:
+            same_fusion = net.options.get("fusion") == bound.options["fusion"]
+            if same_fusion and net.options["input"] in MAP_RUNS:
+                net_rows = {r["seed"]: r for r in results[net.name]}
+                bounds[f"{bound.name} − {net.name}"] = _paired(results[bound.name], net_rows)
+    return {"config": asdict(config), "seeds": config.seeds, "table": table, "bounds": bounds}
+
+
+def _paired(rows: list[dict], reference: dict[int, dict]) -> dict:
+    """Per metric, the t interval of the per-seed differences rows − reference."""
+    pairs = [(r, reference[r["seed"]]) for r in rows if r["seed"] in reference]
+    return {
+        key: paired_difference(
+            np.array([a[key] for a, _ in pairs], float),
+            np.array([b[key] for _, b in pairs], float),
+        ).as_dict()
+        for key in METRICS
+    }
