@@ -5,7 +5,7 @@
 Trains a Model1 (Net2) first unless --net2 is given, then one Net1 per λ1 with the same
 seed. For each it reports, on the validation episodes, the fraction of (non-HUD) pixels with
 attention > 0.5, LOSS2 (frozen Net2's action MSE on frame × attention), and LOSS2 relative
-to Net2's MSE on raw frames. The default λ1 (gazedrive.train.config.DEFAULT_LAMBDA1) is the
+to Net2's MSE on raw frames. The default λ1 (gazedrive.train.defaults.DEFAULT_LAMBDA1) is the
 largest λ1 that keeps LOSS2 within 1.25× of the raw-frame MSE: the fewest pixels the driver
 can do without at almost no cost in accuracy.
 """

@@ -14,7 +14,7 @@ all of them alike; the median step time is reported.
 
 Precision check (--data): the same seed and data trained in fp32 and in bf16 (fp32 master
 weights), validation loss compared epoch by epoch with the fp32 weights. This decides
-which tasks `--precision auto` runs in bf16 (gazedrive.train.config.BF16_AUTO_TASKS).
+which tasks `--precision auto` runs in bf16 (gazedrive.train.defaults.BF16_AUTO_TASKS).
 """
 
 from __future__ import annotations
@@ -33,8 +33,9 @@ import torch.nn.functional as F
 
 from gazedrive.models.driver import Driver
 from gazedrive.models.roadsal import RoadSal
-from gazedrive.train.config import bf16_supported, resolve_config
+from gazedrive.train.config import resolve_config
 from gazedrive.train.loop import Trainer, fit
+from gazedrive.train.precision import bf16_supported
 from gazedrive.train.tasks import DriverTask, RoadSalTask
 
 

@@ -188,7 +188,8 @@ def verb_configs():
     from gazedrive.gaze.saliency import SaliencyConfig
     from gazedrive.gaze.sync import SyncConfig
     from gazedrive.sim.collect import CollectConfig
-    from gazedrive.train.config import TASKS, TrainConfig
+    from gazedrive.train.config import TrainConfig
+    from gazedrive.train.defaults import TASKS
 
     yield ("collect",), CollectConfig, {"exclude": ("oracle",)}, None
     yield ("sync",), SyncConfig, {}, sync.FLAGS

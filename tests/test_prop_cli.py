@@ -61,7 +61,7 @@ def numeric_options(verb: str) -> list[tuple[str, dataclasses.Field]]:
         f = fields.get(action.dest)
         if f is None or action.nargs is not None or not action.option_strings:
             continue
-        kind = cls.__annotations__.get(f.name, "")
+        kind = f.type  # the annotation, also for fields a base class declares
         if str(kind).replace(" | None", "") in ("int", "float"):
             out.append((action.option_strings[0], f))
     return out

@@ -44,7 +44,8 @@ FLAGS = {"include_aug": {"flag": "--no-aug"}}
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from gazedrive.train.config import TASK_DEFAULTS, TASKS, TrainConfig
+    from gazedrive.train.config import TrainConfig
+    from gazedrive.train.defaults import TASK_DEFAULTS, TASKS
 
     p = verb_parser(
         sub,
