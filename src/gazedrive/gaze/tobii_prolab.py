@@ -26,7 +26,6 @@ one-line :class:`~gazedrive.errors.GazedriveError` naming the file, line and col
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,21 +33,10 @@ import numpy as np
 
 from gazedrive.errors import GazedriveError
 from gazedrive.gaze.ogama_read import choose_subject
-from gazedrive.gaze.screen_import import (
-    MAX_SCREEN_PX,
-    ScreenImportConfig,
-    ScreenRecording,
-    attach,
-    hint,
-    read_text,
-)
-from gazedrive.gaze.stream import MAX_TIME_S
+from gazedrive.gaze.prolab_rows import Rows, read_numbers, read_rows, validity
+from gazedrive.gaze.screen_import import ScreenImportConfig, ScreenRecording, attach
 
 SOURCE = "tobii-prolab"
-TIME_UNITS = {"ms": 1e-3, "μs": 1e-6, "µs": 1e-6, "us": 1e-6}
-PIXEL_UNITS = ("", "dacs px", "dacspx", "px")
-_UNIT = re.compile(r"^(.*?)\s*(?:\[([^\]]*)\]|\(([^)]*)\))\s*$")
-_NUMBER = re.compile(r"[+-]?(?:[0-9]+(?:[.,][0-9]+)?|[.,][0-9]+)")
 
 
 @dataclass(frozen=True)
@@ -62,252 +50,7 @@ class ProLabImportConfig(ScreenImportConfig):
             raise ValueError(f"time_unit must be 'ms' or 'us', got {self.time_unit!r}")
 
 
-def split_unit(name: str) -> tuple[str, str]:
-    """``'Gaze point X [DACS px]'`` → ``('gaze point x', 'dacs px')`` (lower case)."""
-    match = _UNIT.match(name.strip())
-    if not match:
-        return name.strip().lower(), ""
-    return match.group(1).strip().lower(), (match.group(2) or match.group(3) or "").strip().lower()
-
-
-class _Header:
-    """Column positions by name (any unit suffix), refusing duplicates and wrong units."""
-
-    def __init__(self, names: list[str], where: str) -> None:
-        self.names, self.where = names, where
-        self.parts = [split_unit(n) for n in names]
-
-    def find(
-        self, base: str, units: tuple[str, ...] | None = None, need: bool = False
-    ) -> int | None:
-        hits = [i for i, (b, _) in enumerate(self.parts) if b == base]
-        if units is not None:
-            fit = [i for i in hits if self.parts[i][1] in units]
-            if hits and not fit:
-                raise GazedriveError(
-                    f"{self.where}: column {self.names[hits[0]]!r} is not in pixels; "
-                    "export the gaze point in DACS px"
-                )
-            hits = fit
-        if len(hits) > 1:
-            raise GazedriveError(f"{self.where}: column {self.names[hits[1]]!r} appears twice")
-        if not hits and need:
-            raise GazedriveError(f"{self.where}: missing column {base.capitalize()!r}")
-        return hits[0] if hits else None
-
-
-def _time_scale(header: _Header, col: int, config: ProLabImportConfig) -> float:
-    unit = header.parts[col][1]
-    if unit:
-        if unit not in TIME_UNITS:
-            raise GazedriveError(
-                f"{header.where}: column {header.names[col]!r} has unit {unit!r}; expected ms or μs"
-            )
-        return TIME_UNITS[unit]
-    if not config.time_unit:
-        raise GazedriveError(
-            f"{header.where}: column {header.names[col]!r} does not say its unit; "
-            "pass --time-unit ms or --time-unit us (Pro Lab's export settings say which)"
-        )
-    return TIME_UNITS[config.time_unit]
-
-
-def _numbers(columns: dict[str, list[tuple[str, str]]], where: str) -> dict[str, np.ndarray]:
-    """Text numbers (label, token) per column → float64 (NaN where empty), one decimal mark
-    for the whole file."""
-    marks: dict[str, tuple[str, str, str]] = {}
-    for name, cells in columns.items():
-        for label, token in cells:
-            if token and not _NUMBER.fullmatch(token):
-                raise GazedriveError(
-                    f"{where}, {label}: column {name}: {token!r} is not a number "
-                    "(expected digits with a decimal point or comma, such as 961 or 3,25)"
-                )
-            for mark in ".,":
-                if mark in token and mark not in marks:
-                    marks[mark] = (label, name, token)
-    if len(marks) == 2:
-        (la, na, ta), (lb, nb, tb) = sorted(marks.values())
-        raise GazedriveError(
-            f"{where}: a decimal point and a decimal comma in one file ({la}, column {na}: "
-            f"{ta!r}; {lb}, column {nb}: {tb!r}); expected one locale in the whole export"
-        )
-    return {
-        name: np.array(
-            [float(t.replace(",", ".")) if t else np.nan for _, t in cells], dtype=np.float64
-        )
-        for name, cells in columns.items()
-    }
-
-
-def _check_range(
-    values: np.ndarray, bound: float, labels: list[str], name: str, where: str, what: str
-) -> None:
-    bad = ~np.isnan(values) & ~(np.abs(values) <= bound)
-    if bad.any():
-        i = int(np.argmax(bad))
-        raise GazedriveError(
-            f"{where}, {labels[i]}: column {name}: {values[i]:g} is outside the valid range "
-            f"(expected {what})"
-        )
-
-
-OPTIONAL_COLUMNS = (
-    "sensor", "event", "event value", "validity left", "validity right", "eye movement type",
-    "participant name", "recording name",
-)  # fmt: skip
-
-
-@dataclass
-class _Rows:
-    """The export's rows that are gaze samples or events, with their columns."""
-
-    where: str
-    names: list[str]  # the header's column names as written
-    time: int  # column positions
-    x: int
-    y: int
-    width: int | None
-    height: int | None
-    optional: dict[str, int | None]  # OPTIONAL_COLUMNS → position (None: absent)
-    kept: list[tuple[bool, list[str]]]  # (is a sample, fields) per kept row
-    labels: list[str]  # "line n" per kept row
-
-    def cell(self, fields: list[str], key: str) -> str:
-        col = self.optional[key]
-        return fields[col] if col is not None else ""
-
-
-def _read_header(path: Path, text: str, lines: list[str]) -> tuple[int, _Header]:
-    """(line index, header) of the first non-blank line, which must name Pro Lab's columns."""
-    where = str(path)
-    start = next((n for n, line in enumerate(lines) if line.strip()), None)
-    if start is None:
-        raise GazedriveError(
-            f"{where}: empty file (expected a Pro Lab header row){hint(path, text, 'Pro Lab')}"
-        )
-    header = _Header([c.strip() for c in lines[start].split("\t")], f"{where}, line {start + 1}")
-    if header.find("recording timestamp") is None:
-        raise GazedriveError(
-            f"{where}, line {start + 1}: not a Tobii Pro Lab export (no 'Recording timestamp' "
-            f"column in a tab-separated header){hint(path, text, 'Pro Lab')}"
-        )
-    return start, header
-
-
-def _split_rows(lines: list[str], start: int, width: int, where: str) -> list[tuple[str, list]]:
-    """(label, fields padded to the header's width) of each non-blank line after the header."""
-    rows = []
-    for n, line in enumerate(lines[start + 1 :], start + 2):
-        if not line.strip():
-            continue
-        fields = line.split("\t")
-        if len(fields) > width and any(f.strip() for f in fields[width:]):
-            raise GazedriveError(f"{where}, line {n}: {len(fields)} fields, the header has {width}")
-        rows.append((f"line {n}", [f.strip() for f in fields] + [""] * (width - len(fields))))
-    if not rows:
-        raise GazedriveError(f"{where}: header only, no samples")
-    return rows
-
-
-def _keep_rows(rows: list[tuple[str, list]], optional: dict[str, int | None], where: str):
-    """(kept, labels): gaze samples and events; other sensors' rows are dropped."""
-    kept, labels = [], []
-    for label, f in rows:
-        c_sensor, c_event = optional["sensor"], optional["event"]
-        sensor = f[c_sensor].lower() if c_sensor is not None else ""
-        event = f[c_event] if c_event is not None else ""
-        sample = sensor == "eye tracker" if c_sensor is not None else not event
-        if not sample and not event:
-            if c_sensor is not None and sensor:
-                continue  # another sensor (mouse, gyroscope, ...): not gaze
-            raise GazedriveError(f"{where}, {label}: row is neither a gaze sample nor an event")
-        kept.append((sample, f))
-        labels.append(label)
-    if not kept:
-        raise GazedriveError(f"{where}: no gaze samples (rows of Sensor 'Eye Tracker')")
-    return kept, labels
-
-
-def _read_rows(path: Path, config: ProLabImportConfig) -> tuple[_Rows, float]:
-    """The export's header and kept rows, and the time column's scale to seconds."""
-    text = read_text(path)
-    lines = [line.rstrip("\r") for line in text.split("\n")]
-    start, header = _read_header(path, text, lines)
-    c_time = header.find("recording timestamp", need=True)
-    c_x = header.find("gaze point x", PIXEL_UNITS, need=True)
-    c_y = header.find("gaze point y", PIXEL_UNITS, need=True)
-    optional = {key: header.find(key) for key in OPTIONAL_COLUMNS}
-    c_w = header.find("recording resolution width", PIXEL_UNITS)
-    c_h = header.find("recording resolution height", PIXEL_UNITS)
-    scale = _time_scale(header, c_time, config)
-    rows = _split_rows(lines, start, len(header.names), str(path))
-    kept, labels = _keep_rows(rows, optional, str(path))
-    table = _Rows(str(path), header.names, c_time, c_x, c_y, c_w, c_h, optional, kept, labels)
-    return table, scale
-
-
-def _read_numbers(rows: _Rows, scale: float):
-    """(t in s, gaze (N, 2) px, [screen widths, heights] or None each), range-checked."""
-    names, labels, where = rows.names, rows.labels, rows.where
-    cols = {names[rows.time]: rows.time, names[rows.x]: rows.x, names[rows.y]: rows.y}
-    cols.update({names[c]: c for c in (rows.width, rows.height) if c is not None})
-    num = _numbers(
-        {
-            name: [(lab, f[c]) for lab, (_, f) in zip(labels, rows.kept, strict=True)]
-            for name, c in cols.items()
-        },
-        where,
-    )
-    t = num[names[rows.time]] * scale
-    _check_range(t, MAX_TIME_S, labels, names[rows.time], where, f"a time within ±{MAX_TIME_S:g} s")
-    gaze = np.stack([num[names[rows.x]], num[names[rows.y]]], 1)
-    for k, c in enumerate((rows.x, rows.y)):
-        _check_range(
-            gaze[:, k], MAX_SCREEN_PX, labels, names[c], where, f"pixels within ±{MAX_SCREEN_PX}"
-        )
-    size = [num[names[c]] if c is not None else None for c in (rows.width, rows.height)]
-    for values, c in zip(size, (rows.width, rows.height), strict=True):
-        if values is not None:
-            bad = ~np.isnan(values) & ~(
-                (values >= 1) & (values <= MAX_SCREEN_PX) & (values % 1 == 0)
-            )
-            if bad.any():
-                i = int(np.argmax(bad))
-                raise GazedriveError(
-                    f"{where}, {labels[i]}: column {names[c]}: {values[i]:g} is not a screen size "
-                    f"(expected whole pixels in 1..{MAX_SCREEN_PX})"
-                )
-    return t, gaze, size
-
-
-def _validity(rows: _Rows, gaze: np.ndarray) -> np.ndarray:
-    """A sample counts when its point is finite, an eye is valid and the eyes were found."""
-    valid = np.isfinite(gaze).all(1)
-    eyes = [
-        c
-        for c in (rows.optional["validity left"], rows.optional["validity right"])
-        if c is not None
-    ]
-    if eyes:
-        seen_valid = np.zeros(len(rows.kept), dtype=bool)
-        for c in eyes:
-            for i, (label, (_, f)) in enumerate(zip(rows.labels, rows.kept, strict=True)):
-                value = f[c].lower()
-                if value not in ("valid", "invalid", ""):
-                    raise GazedriveError(
-                        f"{rows.where}, {label}: column {rows.names[c]}: {f[c]!r} is not a "
-                        "validity (expected Valid or Invalid)"
-                    )
-                seen_valid[i] |= value == "valid"
-        valid &= seen_valid
-    c_type = rows.optional["eye movement type"]
-    if c_type is not None:
-        valid &= np.array([f[c_type].lower() != "eyesnotfound" for _, f in rows.kept])
-    return valid
-
-
-def _recording(rows: _Rows, key: str, idx: np.ndarray, t, gaze, valid, size, chosen: str):
+def _recording(rows: Rows, key: str, idx: np.ndarray, t, gaze, valid, size, chosen: str):
     """One recording (the kept rows ``idx``) as a ScreenRecording."""
     is_sample = np.array([s for s, _ in rows.kept])
     samples = idx[is_sample[idx]]
@@ -348,9 +91,9 @@ def _recording(rows: _Rows, key: str, idx: np.ndarray, t, gaze, valid, size, cho
 
 def read_prolab(path: str | Path, config: ProLabImportConfig) -> list[ScreenRecording]:
     """The chosen participant's recordings in a Pro Lab export, in file order."""
-    rows, scale = _read_rows(Path(path), config)
-    t, gaze, size = _read_numbers(rows, scale)
-    valid = _validity(rows, gaze)
+    rows, scale = read_rows(Path(path), config.time_unit)
+    t, gaze, size = read_numbers(rows, scale)
+    valid = validity(rows, gaze)
     no_time = np.flatnonzero(np.isnan(t))
     if len(no_time):
         i = int(no_time[0])
