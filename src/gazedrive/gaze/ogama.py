@@ -35,7 +35,8 @@ from gazedrive import constants as K
 from gazedrive.config import StageConfig
 from gazedrive.data.reader import DatasetReader
 from gazedrive.errors import GazedriveError
-from gazedrive.gaze.ogama_read import OgamaRecording, read_recordings
+from gazedrive.gaze.ogama_read import read_recordings
+from gazedrive.gaze.ogama_recording import OgamaRecording
 from gazedrive.gaze.screen_import import check_frame_rect, plan_episodes, to_frame
 from gazedrive.gaze.stream import GazeStream, refuse_existing, write_stream
 

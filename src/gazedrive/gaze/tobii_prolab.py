@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from gazedrive.errors import GazedriveError
-from gazedrive.gaze.ogama_read import choose_subject
+from gazedrive.gaze.ogama_recording import choose_subject
 from gazedrive.gaze.prolab_rows import Rows, read_numbers, read_rows, validity
 from gazedrive.gaze.screen_import import ScreenImportConfig, ScreenRecording, attach
 
