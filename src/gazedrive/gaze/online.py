@@ -20,7 +20,8 @@ import pandas as pd
 
 from gazedrive import constants as K
 from gazedrive.gaze.road_view import KINDS, RoadView
-from gazedrive.gaze.synthetic import SynthGazeConfig, draw_fixations, min_jerk, road_view
+from gazedrive.gaze.synth_config import SynthGazeConfig
+from gazedrive.gaze.synth_eye import draw_fixations, min_jerk, road_view
 from gazedrive.sim.base import Camera, CarState
 from gazedrive.sim.gym_env import CarRacingCameraEnv
 
@@ -102,7 +103,7 @@ class OnlineSyntheticGaze:
     """The synthetic gaze model of :mod:`gazedrive.gaze.synthetic`, one frame at a time.
 
     The offline model draws fixations over a recorded episode; here each fixation is drawn
-    by the same code (:func:`gazedrive.gaze.synthetic.draw_fixations`) from the road as it
+    by the same code (:func:`gazedrive.gaze.synth_eye.draw_fixations`) from the road as it
     is when the previous one ends, and the road point it holds is re-projected every frame
     (:meth:`gazedrive.gaze.road_view.RoadView.target`). Between fixations the eye moves by
     a main-sequence saccade with the model's minimum-jerk profile. One instance per episode.

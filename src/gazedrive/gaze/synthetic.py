@@ -63,7 +63,6 @@ Everything is drawn from ``numpy.random.default_rng([seed, episode])``: same see
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -71,11 +70,12 @@ import pandas as pd
 from tqdm import tqdm
 
 from gazedrive import constants as K
-from gazedrive.config import StageConfig
 from gazedrive.data.reader import DatasetReader
 from gazedrive.errors import GazedriveError
-from gazedrive.gaze.road_view import KINDS, RoadView
+from gazedrive.gaze.road_view import KINDS
 from gazedrive.gaze.stream import GazeStream, refuse_existing, write_stream
+from gazedrive.gaze.synth_config import SynthGazeConfig
+from gazedrive.gaze.synth_eye import draw_fixations, min_jerk, road_view, sample_positions
 from gazedrive.sim.base import Camera
 from gazedrive.sim.view import camera_for
 
@@ -87,155 +87,6 @@ __all__ = [
     "synth_dataset",
     "synthesize",
 ]
-
-
-# What the model is meant for: a tracker sampling at 1 Hz to 2 kHz (EyeLink's top rate), and
-# a frame between 0.1 and 1000 px per degree (a 96-px frame spans 960° to 0.1° of view).
-RATE_RANGE_HZ = (1.0, 2000.0)
-PX_PER_DEGREE_RANGE = (0.1, 1000.0)
-
-
-@dataclass(frozen=True)
-class SynthGazeConfig(StageConfig):
-    seed: int = field(default=0, metadata={"help": "seed of the model", "range": (0, None)})
-    rate_hz: float = field(
-        default=60.0,
-        metadata={"help": "sampling rate in Hz", "flag": "--rate", "range": RATE_RANGE_HZ},
-    )
-    jitter_ms: float = 0.5
-    px_per_degree: float = field(
-        default=5.1,
-        metadata={
-            "help": "frame pixels per degree of visual angle; 5.1 is a 96-px frame shown 768 "
-            "px wide on a 53-cm 1920-px screen at 65 cm",
-            "range": PX_PER_DEGREE_RANGE,
-        },
-    )
-    accuracy_deg: float = 0.4
-    precision_deg: float = 0.34
-    fixation_median_ms: float = 280.0
-    fixation_sigma: float = 0.35
-    p_guiding: float = 0.75
-    p_near: float = 0.10
-    p_tangent: float = 0.6
-    headway_s: tuple = (1.0, 2.0)
-    near_headway_s: tuple = (0.3, 0.6)
-    far_headway_s: tuple = (2.5, 4.0)
-    min_distance: float = 8.0
-    tangent_inset: float = 2.5
-    bend_deg: float = 15.0  # heading change of the visible road that makes it a bend
-    margin_px: float = 8.0
-    max_lookahead: float = 120.0
-    blink_rate_per_min: float = 12.0
-    blink_median_ms: float = 150.0
-    clock_offset_range_s: tuple = (100.0, 5000.0)
-    drift_ppm: float = 40.0
-    marker_jitter_ms: float = 2.0
-    lead_s: float = 0.5
-    tail_s: float = 0.5
-
-    def __post_init__(self) -> None:
-        for name in ("headway_s", "near_headway_s", "far_headway_s", "clock_offset_range_s"):
-            pair = tuple(float(v) for v in getattr(self, name))
-            if len(pair) != 2 or pair[0] > pair[1]:
-                raise ValueError(f"{name} must be (low, high) with low ≤ high, got {pair}")
-            object.__setattr__(self, name, pair)
-        positive = (
-            "rate_hz",
-            "px_per_degree",
-            "fixation_median_ms",
-            "blink_median_ms",
-            "max_lookahead",
-        )
-        for name in positive:
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a finite number > 0, got {value}")
-        for name, (low, high) in (
-            ("rate_hz", RATE_RANGE_HZ),
-            ("px_per_degree", PX_PER_DEGREE_RANGE),
-        ):
-            if not low <= getattr(self, name) <= high:
-                raise ValueError(
-                    f"{name} must be in [{low:g}, {high:g}], got {getattr(self, name)}"
-                )
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ValueError(f"seed must be a whole number ≥ 0, got {self.seed!r}")
-        for name in ("p_guiding", "p_near", "p_tangent"):
-            if not 0 <= getattr(self, name) <= 1:
-                raise ValueError(f"{name} must be a probability in [0, 1]")
-        if self.p_guiding + self.p_near > 1:
-            raise ValueError("p_guiding + p_near must not exceed 1 (the rest are look-aheads)")
-        if self.jitter_ms * 1e-3 * self.rate_hz > 0.2:
-            raise ValueError(
-                f"jitter_ms {self.jitter_ms:g} must stay below a fifth of the sampling interval "
-                f"(at most {0.2 / (self.jitter_ms * 1e-3):g} Hz with this jitter)"
-            )
-
-
-def road_view(
-    table: pd.DataFrame, track: np.ndarray, camera: Camera, config: SynthGazeConfig
-) -> RoadView:
-    """The road geometry of an episode (or of one frame) as the model's settings see it."""
-    return RoadView(
-        table,
-        track,
-        camera,
-        max_lookahead=config.max_lookahead,
-        min_distance=config.min_distance,
-        margin_px=config.margin_px,
-        tangent_inset=config.tangent_inset,
-        bend_deg=config.bend_deg,
-    )
-
-
-def draw_fixations(
-    view: RoadView,
-    frame_of,
-    t0: float,
-    t1: float,
-    config: SynthGazeConfig,
-    rng: np.random.Generator,
-) -> pd.DataFrame:
-    """Fixations and the saccades between them over [t0, t1] on the simulator clock.
-
-    One row per fixation: ``start``, ``end`` (seconds; the saccade before a fixation is the
-    gap since the previous one ended), ``kind`` (a code: an index into ``KINDS``) and
-    ``distance`` (world units ahead). ``frame_of`` maps a time to a row of ``view``.
-    """
-    rows, t, prev_end = [], t0, None
-    med = math.log(config.fixation_median_ms / 1e3)
-    while t < t1:
-        f = frame_of(t)
-        u = rng.random()
-        if u < config.p_guiding:
-            tangent = view.bend[f] and rng.random() < config.p_tangent
-            kind, headway = ("tangent" if tangent else "path"), config.headway_s
-        elif u < config.p_guiding + config.p_near:
-            kind, headway = "near", config.near_headway_s
-        else:
-            kind, headway = "far", config.far_headway_s
-        # The distance is fixed when the fixation starts, clamped to the road visible then,
-        # so the point stays put on the screen while the road ahead keeps its shape.
-        distance = max(view.speed[f] * rng.uniform(*headway), config.min_distance)
-        distance = min(distance, view.k_vis[f] * view.step)
-        code = KINDS.index(kind)
-        start_pix = view.target(code, distance, f)
-        saccade = 0.0
-        if prev_end is not None:
-            amplitude = float(np.linalg.norm(start_pix - prev_end)) / config.px_per_degree
-            saccade = (21.0 + 2.2 * amplitude) / 1e3
-        duration = float(np.clip(math.exp(med + config.fixation_sigma * rng.normal()), 0.1, 1.0))
-        start = t + saccade
-        rows.append((start, start + duration, code, distance))
-        prev_end = view.target(code, distance, frame_of(start + duration))
-        t = start + duration
-    return pd.DataFrame(rows, columns=["start", "end", "kind", "distance"])
-
-
-def min_jerk(tau: np.ndarray) -> np.ndarray:
-    """The minimum-jerk position profile: 0 at ``tau`` = 0, 1 at ``tau`` = 1."""
-    return tau**3 * (10 - 15 * tau + 6 * tau**2)
 
 
 def synthesize(
@@ -264,7 +115,7 @@ def synthesize(
         rng.normal(0, config.jitter_ms / 1e3, n), -0.2 / config.rate_hz, 0.2 / config.rate_hz
     )
     ts = t0 + np.arange(n) / config.rate_hz + jitter
-    gaze = _sample_positions(view, events, ts, frame_of)
+    gaze = sample_positions(view, events, ts, frame_of)
     # Tracker error: a calibration offset for the session plus white sample noise.
     ppd = config.px_per_degree
     angle = rng.uniform(0, 2 * math.pi)
@@ -293,23 +144,6 @@ def synthesize(
     )
     events["kind"] = [KINDS[k] for k in events["kind"]]
     return stream, events
-
-
-def _sample_positions(view: RoadView, events: pd.DataFrame, ts: np.ndarray, frame_of):
-    start, end = events["start"].to_numpy(), events["end"].to_numpy()
-    kind, distance = events["kind"].to_numpy(), events["distance"].to_numpy()
-    j = np.clip(np.searchsorted(start, ts, side="right") - 1, 0, len(start) - 1)
-    frames = frame_of(ts)
-    fixating = (ts < end[j]) | (j == len(start) - 1) | (ts < start[0])
-    pos = view.target(kind[j], distance[j], frames)
-    # Saccade samples: minimum-jerk path from where fixation j ended to where j+1 begins.
-    s = np.flatnonzero(~fixating)
-    if len(s):
-        a = view.target(kind[j[s]], distance[j[s]], frame_of(end[j[s]]))
-        b = view.target(kind[j[s] + 1], distance[j[s] + 1], frame_of(start[j[s] + 1]))
-        tau = (ts[s] - end[j[s]]) / np.maximum(start[j[s] + 1] - end[j[s]], 1e-9)
-        pos[s] = a + min_jerk(np.clip(tau, 0, 1))[:, None] * (b - a)
-    return pos
 
 
 def _blinks(ts: np.ndarray, t0: float, t1: float, config: SynthGazeConfig, rng) -> np.ndarray:
