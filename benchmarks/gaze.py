@@ -31,7 +31,8 @@ from gazedrive.gaze.debias import (
     transform_points,
 )
 from gazedrive.gaze.saliency import SaliencyConfig, gaussian_maps
-from gazedrive.gaze.sync import SyncConfig, sync_points
+from gazedrive.gaze.sync_config import SyncConfig
+from gazedrive.gaze.sync_points import sync_points
 from gazedrive.io import atomic_write
 
 H = W = 96

@@ -11,7 +11,7 @@ import pytest
 from gazedrive.data.info import DatasetInfo
 from gazedrive.errors import GazedriveError
 from gazedrive.gaze.stream import read_stream
-from gazedrive.gaze.sync import fit_clock
+from gazedrive.gaze.sync_clock import fit_clock
 from gazedrive.gaze.synthetic import SynthGazeConfig, synth_dataset, synthesize
 from gazedrive.sim.camera import FULL_ZOOM, TopDownCamera
 from gazedrive.sim.view import camera_for

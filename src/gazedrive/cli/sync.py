@@ -47,7 +47,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gazedrive.gaze.sync import SyncConfig, sync_dataset, sync_dir, weights_description
+    from gazedrive.gaze.sync import SyncConfig, sync_dataset, sync_dir
+    from gazedrive.gaze.sync_config import weights_description
 
     config = config_from_args(SyncConfig, args)
     summary = sync_dataset(args.dataset, config, progress=not args.no_progress)
