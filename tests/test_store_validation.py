@@ -23,9 +23,10 @@ from hypothesis import strategies as st
 
 from gazedrive import constants as K
 from gazedrive.cli import main
+from gazedrive.data.checks import ACTION_RANGES, ACTION_TOLERANCE
 from gazedrive.data.episode import Episode
 from gazedrive.data.info import DatasetInfo
-from gazedrive.data.reader import ACTION_RANGES, ACTION_TOLERANCE, DatasetReader
+from gazedrive.data.reader import DatasetReader
 from gazedrive.data.writer import DatasetWriter
 from gazedrive.errors import GazedriveError
 from gazedrive.sim import collect as collect_module

@@ -15,8 +15,9 @@ import pyarrow as pa
 
 from gazedrive import constants as K
 from gazedrive.cli.common import verb_parser
+from gazedrive.data.episode_index import build_index, episode_data_files
 from gazedrive.data.folders import episode_files, episode_index, episode_name
-from gazedrive.data.reader import DatasetReader, build_index, episode_data_files
+from gazedrive.data.reader import DatasetReader
 from gazedrive.errors import GazedriveError
 from gazedrive.io import read_json
 

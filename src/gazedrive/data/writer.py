@@ -18,9 +18,9 @@ import pyarrow.parquet as pq
 
 from gazedrive import constants as K
 from gazedrive.data.episode import Episode
+from gazedrive.data.episode_index import build_index
 from gazedrive.data.folders import episode_name
 from gazedrive.data.info import DatasetInfo, write_info
-from gazedrive.data.reader import build_index
 from gazedrive.io import atomic_path, remove_stale_temporaries
 
 
