@@ -13,7 +13,13 @@ from gazedrive import machine
 from gazedrive.io import read_json
 from gazedrive.report import plots
 from gazedrive.report.document import Document
-from gazedrive.report.study_table import HEADER, study_caption, study_rows
+from gazedrive.report.study_table import (
+    BOUND_HEADER,
+    HEADER,
+    bound_rows,
+    study_caption,
+    study_rows,
+)
 
 
 def _curves(root: Path) -> dict[str, list[dict]]:
@@ -149,3 +155,11 @@ def study_section(doc: Document, root: Path) -> None:
         doc.heading("How attention enters the driver: the fusion study")
         doc.paragraph(study_caption(summary))
         doc.table(HEADER, study_rows(summary))
+        bounds = bound_rows(summary)
+        if bounds:
+            doc.paragraph(
+                "The perfect-gaze bound (the driver given the synthetic gaze map of the true "
+                "state) against the same fusion with an attention net's map, paired by seed: "
+                "what a perfect attention model would add."
+            )
+            doc.table(BOUND_HEADER, bounds)
