@@ -20,16 +20,9 @@ from typing import Protocol
 
 import numpy as np
 
+from gazedrive.sim.drive import CentreLine, DriveResult, DriveSpec, distance_to_centre_line
 from gazedrive.sim.env import ROAD_HALF_WIDTH, CarRacingSimulator
-from gazedrive.sim.lockstep import (
-    CentreLine,
-    DriveResult,
-    DriveSpec,
-    PolicyFactory,
-    distance_to_centre_line,
-    run_groups,
-    summarise,
-)
+from gazedrive.sim.lockstep import PolicyFactory, run_groups, summarise
 from gazedrive.sim.oracle import PurePursuitOracle
 from gazedrive.sim.view import CameraView
 
