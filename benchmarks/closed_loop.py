@@ -10,11 +10,15 @@ In one run, on the same tracks and the same driver network (Model1 with speed in
   the tracks, the driver runs in this process once per step on all tracks' frames;
 - grouped (what evaluation and DAgger use): ``run_groups``: each worker drives groups of 5
   tracks to the end, its own driver once per step on the group's frames;
-- the simulator and the camera alone (oracle actions, no network), per process: the
-  ceiling a closed-loop worker can approach.
+- the simulator and the camera alone (oracle actions, no network), per process;
+- a worker's share of its own ceiling: one group of tracks driven in this process by the
+  driver (torch fp32, and ONNX Runtime fp32 where installed), its actions recorded, then the
+  same drives replayed from those actions with no network — the simulator + camera on
+  exactly the drives the worker drove (an untrained driver spins off the road and sees
+  more polygons than the oracle's clean lap, so the oracle's rate is no fair ceiling).
 
 Prints steps/s of each, the ratios to the baseline (target ≥ 3×) and a grouped worker's
-share of the simulator-alone rate. The driver's weights are untrained (a trained
+share of the simulator + camera rate on its own drives (issue 14's target: ≥ 70 %). The driver's weights are untrained (a trained
 one costs the same per frame); drives that end early are counted by their real steps.
 
     python benchmarks/closed_loop.py [--tracks 20] [--steps 300] [--workers 2] [--run RUN]
@@ -23,6 +27,7 @@ one costs the same per frame); drives that end early are counted by their real s
 from __future__ import annotations
 
 import argparse
+import contextlib
 import multiprocessing as mp
 import tempfile
 import time
@@ -39,7 +44,7 @@ from gazedrive.models.io import WEIGHTS_FILE, save_model
 from gazedrive.models.pipeline import Pipeline, RunPolicy
 from gazedrive.models.run_info import CONFIG_FILE
 from gazedrive.sim.env import CarRacingSimulator
-from gazedrive.sim.lockstep import DriveSpec, run_groups
+from gazedrive.sim.lockstep import DriveGroup, DriveSpec, run_groups
 from gazedrive.sim.lockstep_central import run_drives
 from gazedrive.sim.oracle import PurePursuitOracle
 from gazedrive.sim.view import CameraView
@@ -121,12 +126,58 @@ def simulator_alone(seed: int, steps: int, top_frames: bool = False) -> float:
     return rate
 
 
+def _drive_group(seeds: list[int], steps: int, act=None, replay=None):
+    """One group driven in this process: by ``act`` (actions recorded) or by replaying the
+    recorded ``replay`` actions. Returns (seconds, steps, recorded actions)."""
+    from dataclasses import asdict
+
+    from gazedrive.sim.oracle import OracleParams
+
+    specs = [asdict(DriveSpec(seed=s, max_steps=steps)) for s in seeds]
+    group = DriveGroup(specs, CAMERA, SIZE, asdict(OracleParams()))
+    recorded = []
+    started = time.perf_counter()
+    live, frames, speeds = group.observe()
+    while live:
+        actions = act(frames, speeds) if replay is None else replay[len(recorded)]
+        recorded.append(np.asarray(actions, np.float32))
+        live, frames, speeds = group.step(recorded[-1])
+    seconds = time.perf_counter() - started
+    group.close()
+    return seconds, sum(r["steps"] for r in group.results), recorded
+
+
+def worker_share(run: Path, seeds: list[int], steps: int) -> list[str]:
+    """A worker's steps/s with each exact backend against the simulator + camera replaying
+    the same drives' actions (one thread, one process, as a worker runs)."""
+    from gazedrive.models.backend import load_backend
+    from gazedrive.models.backend_build import Unavailable
+
+    torch.set_num_threads(1)
+    backends = {"torch fp32": Pipeline.from_run(run).act}
+    with contextlib.suppress(Unavailable):  # onnxruntime is an optional extra
+        backends["ONNX Runtime fp32"] = load_backend(run, "onnx")
+    lines = []
+    for name, act in backends.items():
+        t_policy, n, recorded = _drive_group(seeds, steps, act=act)
+        t_replay, n_replay, _ = _drive_group(seeds, steps, replay=recorded)
+        assert n_replay == n, "replaying the actions must drive the same steps"
+        lines.append(
+            f"one worker, {len(seeds)} tracks, driver on {name}: {n / t_policy:.1f} steps/s; "
+            f"the same drives replayed without the driver: {n_replay / t_replay:.1f} steps/s "
+            f"=> worker at {t_replay / t_policy:.0%} of the simulator + camera on its drives"
+        )
+    return lines
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--tracks", type=int, default=20)
     parser.add_argument("--steps", type=int, default=300)
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--run", help="a trained driver run (default: untrained weights)")
+    parser.add_argument(
+        "--run", help="a trained driver run (default: untrained Model1 + speed weights)"
+    )
     parser.add_argument("--out", help="also write the lines to this file")
     args = parser.parse_args()
     seeds = held_out_seeds(args.tracks)
@@ -138,6 +189,7 @@ def main() -> None:
         t_one, n_one = baseline(run, seeds, args.steps, args.workers, top_frames=False)
         t_lock, n_lock = lockstep(run, seeds, args.steps, args.workers)
         t_group, n_group = grouped(run, seeds, args.steps, args.workers)
+        shares = worker_share(run, seeds[:5], args.steps)
     base_rate, lock_rate, group_rate = n_base / t_base, n_lock / t_lock, n_group / t_group
     one_rate = n_one / t_one
     lines = [
@@ -156,7 +208,8 @@ def main() -> None:
         f"({group_rate / args.workers:.1f} per worker)",
         f"=> central lockstep / baseline: ×{lock_rate / base_rate:.2f}; grouped (what "
         f"evaluation uses) / baseline: ×{group_rate / base_rate:.2f}; a grouped worker at "
-        f"{group_rate / args.workers / alone:.0%} of the simulator-alone rate",
+        f"{group_rate / args.workers / alone:.0%} of the simulator-alone rate (oracle drive)",
+        *shares,
     ]
     print("\n".join(lines))
     if args.out:
