@@ -16,7 +16,14 @@ from gazedrive.eval.closed_loop import (
     held_out_seeds,
     summarise,
 )
-from gazedrive.sim.lockstep import DriveSpec, run_groups
+from gazedrive.sim.lockstep import (
+    GROUP_SIZE,
+    MIN_GROUPS,
+    DriveSpec,
+    group_starts,
+    run_groups,
+    run_jobs,
+)
 from gazedrive.sim.lockstep_central import run_drives
 
 
@@ -92,6 +99,42 @@ def test_lockstep_gives_the_one_track_results_for_a_fixed_policy():
         assert {k: b[k] for k in a} == a
     assert [r["steps"] for r in local] == steps
     assert len({r["reward"] for r in local}) == 3  # three different drives
+
+
+def make_straight():
+    """A second fixed batch policy (picklable): wheel straight, a little throttle."""
+
+    def act(frames: np.ndarray, speeds: np.ndarray) -> np.ndarray:
+        return np.tile(np.array([[0.0, 0.4, 0.0]], np.float32), (len(frames), 1))
+
+    return act
+
+
+@pytest.mark.parametrize("n", [0, 1, 2, 3, 5, 6, 7, 10, 11, 20, 23])
+def test_default_groups_are_balanced_and_share_two_workers(n):
+    starts = group_starts(n)
+    sizes = np.diff([*starts, n])
+    assert sizes.sum() == n and (sizes >= 1).all() and (sizes <= GROUP_SIZE).all()
+    assert len(sizes) >= min(n, MIN_GROUPS)  # 6 drives: 3 + 3, not 5 + 1
+    assert len(sizes) == 0 or sizes.max() - sizes.min() <= 1
+    assert len(sizes) == max(-(-n // GROUP_SIZE), min(n, MIN_GROUPS))  # no more than needed
+    assert group_starts(n, group_size=2) == list(range(0, n, 2))
+
+
+def test_pooled_jobs_give_each_policy_its_own_results():
+    # Several drivers' drives queued on one pool (evaluation's way) give each driver what
+    # driving it alone gives; the oracle is a job too.
+    seeds = held_out_seeds(3)
+    follow = [DriveSpec(seed=s, max_steps=n) for s, n in zip(seeds, [70, 50, 60], strict=True)]
+    straight = [DriveSpec(seed=s, max_steps=40) for s in seeds[:2]]
+    oracle = [DriveSpec(seed=seeds[2], max_steps=30)]
+    jobs = [(follow, make_follower), (straight, make_straight), (oracle, None)]
+    pooled = run_jobs(jobs, workers=2, progress=False)
+    alone = [run_groups(specs, policy, progress=False) for specs, policy in jobs]
+    assert pooled == alone
+    assert [r["steps"] for r in pooled[0]] == [70, 50, 60]
+    assert pooled[0][0]["reward"] != pooled[1][0]["reward"]  # different policies, same track
+    assert pooled[2][0]["oracle_steps"] == 30
 
 
 def test_lockstep_oracle_matches_the_one_track_oracle():

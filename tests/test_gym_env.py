@@ -209,6 +209,7 @@ def test_closed_loop_drives_the_gymnasium_env_and_hands_its_gaze_to_the_policy()
         camera="hood",
         frame_size=64,
         progress=False,
+        group_size=2,  # one group: the policy sees both tracks' gaze per call
     )
     seen = np.stack(factory.seen)  # (steps, 2 tracks, 2)
     assert seen.shape == (steps, 2, 2)

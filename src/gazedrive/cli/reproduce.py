@@ -8,7 +8,7 @@ from gazedrive.cli.common import add_ray
 
 EPILOG = """\
 stages: collect → gaze synth → sync → salmaps → per seed: train roadsal, model1 (Net2),
-net1 (AutoTaskSal), model2, model3 → the driving section (per driving seed and model: the
+net1 (AutoTaskSal), model2, model3, salfcn (seed 0 only below paper scale) → the driving section (per driving seed and model: the
 driver given the speed, then DAgger rounds with the oracle) → evaluate (Table 1, saliency
 metrics, closed loop on held-out tracks) → video (the best driver's drive, MP4) → report.
 A finished stage leaves a marker in OUT/stages/, so re-running the same command after a
@@ -17,8 +17,9 @@ kill continues where it stopped.
 scales:
   test     5 short episodes, 1 seed, 1 epoch, one tiny DAgger round: checks every stage runs
   quick    10 episodes, 2 seeds, a few epochs, Model1's driving section: a first look
-  default  10 episodes, 5 seeds, the driving section for 3 seeds × 3 models (hours on 2 cores)
-  paper    the paper's sizes: about 28,000 saliency frames, RoadSal batch 300, 3 seeds
+  default  10 episodes, 3 seeds, the driving section for seed 0 × 3 models (~half an hour)
+  paper    the paper's sizes: about 28,000 saliency frames, RoadSal batch 300, 3 seeds,
+           the driving section for 3 seeds × 3 models (hours)
 
 examples:
   gazedrive reproduce --scale quick --out runs/quick

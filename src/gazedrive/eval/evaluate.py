@@ -25,13 +25,15 @@ from gazedrive.data.reader import DatasetReader
 from gazedrive.data.salmaps import SalmapsReader
 from gazedrive.errors import GazedriveError
 from gazedrive.eval import saliency_eval as S
-from gazedrive.eval.closed_loop import evaluate_closed_loop, held_out_seeds
+from gazedrive.eval.closed_loop import held_out_seeds
 from gazedrive.eval.offline import ACTIONS, evaluate_run
 from gazedrive.eval.perfect_gaze import policy_for
 from gazedrive.eval.stats import bootstrap_ci, paired_difference
 from gazedrive.io import atomic_path, write_json
 from gazedrive.models.pipeline import Pipeline
 from gazedrive.parallel import require_ray
+from gazedrive.sim.drive import DriveSpec
+from gazedrive.sim.lockstep import Job, run_jobs
 
 DRIVERS = {"Model1": "model1", "Model2": "model2", "Model3": "model3"}
 # The driving section (beyond the paper): the same drivers given the speed, after DAgger.
@@ -167,38 +169,43 @@ def closed_loop(
     driving = any(folder in r for r in runs.values() for folder in DRIVING.values())
     n_oracle = max(config.closed_loop_tracks, config.driving_tracks if driving else 0)
     seeds = held_out_seeds(n_oracle)
-    steps, workers = config.closed_loop_steps, config.workers
-    view = {"camera": camera, "frame_size": frame_size}
-    out = {"track_seeds": seeds, "max_steps": steps, "drivers": {}, **view}
-    view["ray"] = ray
-    oracle = evaluate_closed_loop(None, seeds, steps, workers, desc="closed loop Oracle", **view)
-    out["drivers"]["Oracle"] = {
-        "per_seed": [{"seed": None, **_mean(oracle)}],
-        "drives": oracle,
-        "tracks": len(seeds),
+    steps = config.closed_loop_steps
+    out = {
+        "track_seeds": seeds,
+        "max_steps": steps,
+        "drivers": {},
+        "camera": camera,
+        "frame_size": frame_size,
     }
+    # Every (driver, seed) and the oracle in one pool: the workers stay busy across drivers.
+    keys: list[tuple[str, int | None]] = [("Oracle", None)]
+    jobs: list[Job] = [(_specs(seeds, steps), None)]
     for name, folder in {**DRIVERS, **DRIVING}.items():
         tracks = seeds[: config.driving_tracks if name in DRIVING else config.closed_loop_tracks]
-        per_seed = []
         for seed, r in sorted(runs.items()):
             if folder in r:
-                drives = evaluate_closed_loop(
-                    policy_for(r[folder]),
-                    tracks,
-                    steps,
-                    workers,
-                    desc=f"closed loop {name} seed {seed}",
-                    **view,
-                )
-                per_seed.append({"seed": seed, **_mean(drives), "drives": drives})
-        if per_seed:
-            keys = ("reward", "lap_fraction", "off_road_fraction", "laps_finished")
+                keys.append((name, seed))
+                jobs.append((_specs(tracks, steps), policy_for(r[folder])))
+    results = run_jobs(jobs, camera, frame_size, config.workers, ray=ray, desc="closed loop")
+    for (name, seed), drives in zip(keys, results, strict=True):
+        if seed is None:
             out["drivers"][name] = {
-                "per_seed": per_seed,
-                "ci": _ci_rows(per_seed, keys),
-                "tracks": len(tracks),
+                "per_seed": [{"seed": None, **_mean(drives)}],
+                "drives": drives,
+                "tracks": len(drives),
             }
+            continue
+        entry = out["drivers"].setdefault(name, {"per_seed": [], "tracks": len(drives)})
+        entry["per_seed"].append({"seed": seed, **_mean(drives), "drives": drives})
+    for name, entry in out["drivers"].items():
+        if name != "Oracle":
+            keys_ci = ("reward", "lap_fraction", "off_road_fraction", "laps_finished")
+            entry["ci"] = _ci_rows(entry["per_seed"], keys_ci)
     return out
+
+
+def _specs(seeds: list[int], steps: int) -> list[DriveSpec]:
+    return [DriveSpec(seed=int(s), max_steps=steps) for s in seeds]
 
 
 def _mean(drives: list[dict]) -> dict:

@@ -176,6 +176,9 @@ def build_stages(scale: Scale, out: Path, ray: str | None = None) -> list[Stage]
     for seed in range(scale.seeds):
         seed_dir = out / "runs" / f"seed_{seed}"
         for folder, task, options, upstream in RUNS:
+            salfcn_seeds = scale.seeds if scale.salfcn_seeds is None else scale.salfcn_seeds
+            if task == "salfcn" and seed >= salfcn_seeds:
+                continue
 
             def run(
                 seed_dir=seed_dir, folder=folder, task=task, options=options, upstream=upstream

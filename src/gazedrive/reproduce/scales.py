@@ -33,6 +33,10 @@ class Scale(StageConfig):
     closed_loop_steps: int
     camera: str = "hood"  # the paper's front-facing view; --camera top for CarRacing's own
     workers: int = 2
+    # SalFCN (beyond the paper: the saliency model that beats the mean map) for the first
+    # this many seeds; its saliency scores need no interval, and the fusion study falls back
+    # on seed 0's. None: every seed.
+    salfcn_seeds: int | None = None
     # The driving section (beyond the paper): drivers given the speed, then DAgger rounds.
     driving_seeds: int = 0  # seeds of it (0: no driving section)
     driving_models: tuple[str, ...] = ("model1", "model2", "model3")
@@ -51,6 +55,8 @@ class Scale(StageConfig):
         object.__setattr__(self, "driving_models", tuple(self.driving_models))
         if not 0 <= self.driving_seeds <= self.seeds:
             raise ValueError("driving_seeds must be between 0 and seeds")
+        if self.salfcn_seeds is not None and not 0 <= self.salfcn_seeds <= self.seeds:
+            raise ValueError("salfcn_seeds must be between 0 and seeds")
 
 
 SCALES = {
@@ -67,6 +73,7 @@ SCALES = {
         net1_epochs=1,
         closed_loop_tracks=1,
         closed_loop_steps=40,
+        salfcn_seeds=1,
         driving_seeds=1,
         driving_models=("model1",),
         dagger_rounds=1,
@@ -89,6 +96,7 @@ SCALES = {
         net1_epochs=2,
         closed_loop_tracks=2,
         closed_loop_steps=400,
+        salfcn_seeds=1,
         driving_seeds=1,
         driving_models=("model1",),
         dagger_rounds=2,
@@ -97,14 +105,17 @@ SCALES = {
         dagger_steps=400,
         driving_tracks=4,
     ),
-    # Sized to run in under an hour on 2 CPU cores with 5 seeds. RoadSal's batch is 100, not
-    # the paper's 300: with ~6,000 training maps, batch 300 gives too few SGD steps to learn.
+    # Sized for about half an hour on 2 CPU cores (BENCHMARKS.md has the stage times): 3
+    # seeds, the fewest for which the report calls a difference; SalFCN and the driving
+    # section on seed 0 (benchmarks/driving.py drives Model1 + speed + DAgger over 3 seeds).
+    # RoadSal's batch is 100, not the paper's 300: with ~6,000 training maps, batch 300
+    # gives too few SGD steps to learn.
     "default": Scale(
         "default",
         episodes=10,
         max_steps=1000,
         noise=0.2,
-        seeds=5,
+        seeds=3,
         roadsal_epochs=3,
         roadsal_batch=100,
         driver_epochs=3,
@@ -112,7 +123,8 @@ SCALES = {
         net1_epochs=2,
         closed_loop_tracks=3,
         closed_loop_steps=1000,
-        driving_seeds=3,
+        salfcn_seeds=1,
+        driving_seeds=1,
         dagger_rounds=3,
         dagger_drives=6,
         dagger_epochs=1,

@@ -101,7 +101,8 @@ def summarise(results: list[dict]) -> dict:
 
 # --- batched per worker ------------------------------------------------------------------
 
-GROUP_SIZE = 5  # tracks per group: a group's frames are one policy batch
+GROUP_SIZE = 5  # most tracks per group: a group's frames are one policy batch
+MIN_GROUPS = 2  # at least this many groups where there are that many tracks: 2 cores busy
 
 # Picklable; called once in each worker. A factory whose policy takes stacked frames says so
 # with a ``history`` attribute (K, stride), as ``gazedrive.models.pipeline.RunPolicy`` does;
@@ -140,6 +141,22 @@ def _checked(actions: np.ndarray, n: int) -> np.ndarray:
     return actions
 
 
+def group_starts(n: int, group_size: int | None = None) -> list[int]:
+    """Where each group of ``n`` drives starts. An explicit ``group_size`` cuts groups of
+    that size; by default, groups of at most :data:`GROUP_SIZE` but at least
+    :data:`MIN_GROUPS` of them where there are that many drives, of sizes as equal as
+    possible (6 drives: 3 + 3, not 5 + 1, so that two workers share the work). The groups
+    depend only on ``n``, never on the number of workers, so the results do not either."""
+    if group_size is not None:
+        return list(range(0, n, max(1, int(group_size))))
+    groups = max(-(-n // GROUP_SIZE), min(n, MIN_GROUPS))
+    return [round(k * n / groups) for k in range(groups)] if n else []
+
+
+# One closed-loop job: the drives of one policy (None: the oracle drives).
+Job = tuple[Sequence[DriveSpec], PolicyFactory | None]
+
+
 def run_groups(
     specs: Sequence[DriveSpec],
     make_policy: PolicyFactory | None,
@@ -149,51 +166,79 @@ def run_groups(
     oracle: dict | None = None,
     progress: bool = True,
     desc: str = "closed loop",
-    group_size: int = GROUP_SIZE,
+    group_size: int | None = None,
     history: tuple[int, int] | None = None,
     ray: str | None = None,
     make_env: EnvFactory | None = None,
 ) -> list[dict]:
     """Drive every spec; returns one result dict per spec, in the specs' order.
 
-    The specs are cut into groups of ``group_size`` tracks, in order; each worker process
-    builds the policy once (``make_policy()``; None: the oracle drives) and drives a group
-    to the end, stepping its tracks in lockstep with one policy call per step on the
-    group's frames. Unlike :func:`gazedrive.sim.lockstep_central.run_drives` no process waits for another and no frame
-    crosses a pipe; the groups are the same whatever ``workers`` is, so the results are too.
-    ``history`` (K, stride) is the policy's frame history; by default the factory's
-    ``history`` attribute, else one frame. ``make_env`` builds each drive's env (default:
-    the factory's ``make_env`` attribute, else the bare camera env). ``ray`` (auto, an address or local) runs the
-    groups as tasks on a Ray cluster instead of ``workers`` processes
-    (:class:`gazedrive.parallel.Executor`): the same groups, so the same results.
+    The specs are cut into groups (:func:`group_starts`), in order; each worker process
+    builds the policy once per group (``make_policy()``; None: the oracle drives) and
+    drives the group to the end, stepping its tracks in lockstep with one policy call per
+    step on the group's frames. Unlike :func:`gazedrive.sim.lockstep_central.run_drives` no
+    process waits for another and no frame crosses a pipe; the groups are the same whatever
+    ``workers`` is, so the results are too. ``history`` (K, stride) is the policy's frame
+    history; by default the factory's ``history`` attribute, else one frame. ``make_env``
+    builds each drive's env (default: the factory's ``make_env`` attribute, else the bare
+    camera env). ``ray`` (auto, an address or local) runs the groups as tasks on a Ray
+    cluster instead of ``workers`` processes (:class:`gazedrive.parallel.Executor`): the
+    same groups, so the same results.
     """
+    (results,) = run_jobs(
+        [(specs, make_policy)],
+        camera,
+        frame_size,
+        workers,
+        oracle,
+        progress,
+        desc,
+        group_size,
+        history,
+        ray,
+        make_env,
+    )
+    return results
+
+
+def run_jobs(
+    jobs: Sequence[Job],
+    camera: str = "top",
+    frame_size: int = 96,
+    workers: int = 1,
+    oracle: dict | None = None,
+    progress: bool = True,
+    desc: str = "closed loop",
+    group_size: int | None = None,
+    history: tuple[int, int] | None = None,
+    ray: str | None = None,
+    make_env: EnvFactory | None = None,
+) -> list[list[dict]]:
+    """:func:`run_groups` for several policies at once, on one pool: the groups of every
+    job are queued together, so the workers stay busy across drivers (one driver's 3 tracks
+    alone would leave a core idle) and the pool starts once. Returns each job's results, in
+    the jobs' order; each job's groups are those :func:`run_groups` would cut for it alone,
+    so its results are the same. ``history``/``make_env`` apply to every job (default:
+    each factory's own attributes)."""
     executor = Executor(max(1, int(workers)), ray)
-    if history is None:
-        history = tuple(getattr(make_policy, "history", (1, 1)))
-    if make_env is None:
-        make_env = getattr(make_policy, "make_env", None)
-    if not specs:
-        return []
     oracle = oracle or asdict(OracleParams())
-    starts = range(0, len(specs), max(1, int(group_size)))
-    jobs = [
-        (
-            [asdict(s) for s in specs[i : i + group_size]],
-            camera,
-            frame_size,
-            oracle,
-            make_policy,
-            tuple(history),
-            make_env,
-        )
-        for i in starts
-    ]
-    out: list[dict | None] = []
-    with tqdm(total=len(specs), desc=desc, unit="track", disable=not progress) as bar:
-        for results in executor.map(_run_group, jobs):  # in order
-            out += results
+    tasks, owners = [], []
+    for j, (specs, make_policy) in enumerate(jobs):
+        steps = tuple(history or getattr(make_policy, "history", (1, 1)))
+        env = make_env or getattr(make_policy, "make_env", None)
+        starts = group_starts(len(specs), group_size)
+        for a, b in zip(starts, [*starts[1:], len(specs)], strict=True):
+            group = [asdict(s) for s in specs[a:b]]
+            tasks.append((group, camera, frame_size, oracle, make_policy, steps, env))
+            owners.append(j)
+    out: list[list[dict | None]] = [[] for _ in jobs]
+    total = sum(len(specs) for specs, _ in jobs)
+    with tqdm(total=total, desc=desc, unit="track", disable=not progress) as bar:
+        for owner, results in zip(owners, executor.map(_run_group, tasks), strict=True):
+            out[owner] += results
             bar.update(len(results))
-    for spec, result in zip(specs, out, strict=True):
-        if result is None:
-            raise RuntimeError(f"track {spec.seed} did not finish")
+    for (specs, _), results in zip(jobs, out, strict=True):
+        for spec, result in zip(specs, results, strict=True):
+            if result is None:
+                raise RuntimeError(f"track {spec.seed} did not finish")
     return out  # type: ignore[return-value]
