@@ -7,10 +7,13 @@ steps, CarRacing's scoring); the oracle drives the same tracks once. Prints one 
 driver and seed, then the mean and 95 % t interval over seeds of the reward and the share
 of laps finished. Everything is kept under --out (rerunning skips what is done).
 
-    python benchmarks/driving.py --out runs/driving [--seeds 3] [--tracks 20]
+    python benchmarks/driving.py --out runs/driving [--scale default|paper] [--seeds 3]
 
-The README's driving table came from this script's steps (dataset: 10 hood episodes of up to
-1000 steps, noise 0.2 — the default reproduction's; 3 epochs; 3 rounds × 6 drives × 1 epoch).
+``--scale`` takes the sizes of ``gazedrive reproduce --scale …`` (one definition:
+``gazedrive.reproduce.scales``): episodes, driver epochs and batch, DAgger rounds, drives per
+round, epochs per round, curve tracks and held-out tracks; a flag given explicitly wins.
+The README's driving table came from this script at the default scale (dataset: 10 hood
+episodes of up to 1000 steps, noise 0.2; 3 epochs; 3 rounds × 6 drives × 1 epoch).
 """
 
 from __future__ import annotations
@@ -24,15 +27,18 @@ from gazedrive import machine
 from gazedrive.eval.closed_loop import evaluate_closed_loop, held_out_seeds, summarise
 from gazedrive.eval.stats import t_interval
 from gazedrive.models.pipeline import RunPolicy
+from gazedrive.reproduce.scales import SCALES
 from gazedrive.sim.collect import CollectConfig, collect
 from gazedrive.train.config import resolve_config
 from gazedrive.train.dagger import DaggerConfig, dagger
 from gazedrive.train.loop import fit
 
 
-def trained(data: Path, run: Path, seed: int, epochs: int, **options) -> Path:
+def trained(data: Path, run: Path, seed: int, epochs: int, batch: int, **options) -> Path:
     if not (run / "weights.safetensors").is_file():
-        config = resolve_config("driver", str(data), epochs=epochs, seed=seed, **options)
+        config = resolve_config(
+            "driver", str(data), epochs=epochs, batch_size=batch, seed=seed, **options
+        )
         fit(config, run, progress=False)
     return run
 
@@ -53,21 +59,35 @@ def scored(run: Path | None, seeds: list[int], workers: int, cache: Path) -> dic
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", required=True)
+    parser.add_argument("--scale", choices=("default", "paper"), default="default")
     parser.add_argument("--seeds", type=int, default=3)
-    parser.add_argument("--tracks", type=int, default=20)
-    parser.add_argument("--episodes", type=int, default=10)
-    parser.add_argument("--epochs", type=int, default=3)
-    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--tracks", type=int, help="held-out tracks (scale: driving_tracks)")
+    parser.add_argument("--episodes", type=int, help="episodes collected (scale: episodes)")
+    parser.add_argument("--epochs", type=int, help="driver epochs (scale: driver_epochs)")
+    parser.add_argument("--rounds", type=int, help="DAgger rounds (scale: dagger_rounds)")
+    parser.add_argument("--drives", type=int, help="drives per round (scale: dagger_drives)")
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
-    out, tracks = Path(args.out), held_out_seeds(args.tracks)
+    scale = SCALES[args.scale]
+    tracks_n = args.tracks or scale.driving_tracks
+    episodes = args.episodes or scale.episodes
+    epochs = args.epochs or scale.driver_epochs
+    rounds = args.rounds or scale.dagger_rounds
+    drives = args.drives or scale.dagger_drives
+    out, tracks = Path(args.out), held_out_seeds(tracks_n)
     data = out / "data"
     if not (data / "meta" / "episodes.parquet").is_file():
-        config = CollectConfig(episodes=args.episodes, noise=0.2, camera="hood")
+        config = CollectConfig(
+            episodes=episodes, max_steps=scale.max_steps, noise=scale.noise, camera=scale.camera
+        )
         collect(config, data, workers=args.workers, resume=data.exists(), progress=False)
-    print(f"CPU: {machine.describe()}; {args.tracks} held-out tracks from {tracks[0]}")
+    print(
+        f"scale {args.scale}: {episodes} episodes, {epochs} epochs (batch {scale.driver_batch}), "
+        f"DAgger {rounds} rounds × {drives} drives × {scale.dagger_epochs} epoch(s)"
+    )
+    print(f"CPU: {machine.describe()}; {tracks_n} held-out tracks from {tracks[0]}")
     oracle = scored(None, tracks, args.workers, out / "oracle_eval.json")
-    print(f"oracle: reward {oracle['reward']:.1f}, laps {oracle['laps_finished']}/{args.tracks}")
+    print(f"oracle: reward {oracle['reward']:.1f}, laps {oracle['laps_finished']}/{tracks_n}")
     rows: dict[str, list[dict]] = {
         "Model1": [],
         "Model1 + speed": [],
@@ -76,9 +96,18 @@ def main() -> None:
     for seed in range(args.seeds):
         folder = out / f"seed_{seed}"
         started = time.perf_counter()
-        plain = trained(data, folder / "model1", seed, args.epochs)
-        speed = trained(data, folder / "model1_speed", seed, args.epochs, speed_input=True)
-        config = DaggerConfig(rounds=args.rounds, workers=args.workers, seed=seed)
+        batch = scale.driver_batch
+        plain = trained(data, folder / "model1", seed, epochs, batch)
+        speed = trained(data, folder / "model1_speed", seed, epochs, batch, speed_input=True)
+        config = DaggerConfig(
+            rounds=rounds,
+            drives_per_round=drives,
+            max_steps=scale.dagger_steps,
+            epochs_per_round=scale.dagger_epochs,
+            curve_tracks=scale.dagger_curve_tracks,
+            workers=args.workers,
+            seed=seed,
+        )
         dagger(speed, folder / "model1_dagger", config, progress=False)
         runs = {
             "Model1": plain,
