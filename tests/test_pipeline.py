@@ -182,3 +182,33 @@ def test_roadsal_map_normalisation_peak_one_and_floor():
     lifted = roadsal_attention(raw, (96, 96), floor=0.25)
     assert float(lifted[0].min()) == pytest.approx(0.25) and float(lifted.max()) <= 1.0
     assert torch.allclose(lifted[0], 0.25 + 0.75 * pure[0], atol=1e-6)
+
+
+def test_per_episode_attention_is_cached_and_equals_a_recomputation(data):
+    # A DAgger round re-trains on earlier episodes with the same frozen RoadSal: per-episode
+    # outputs come from the cache and equal what computing each episode afresh gives; other
+    # weights never hit the cache.
+    from gazedrive.models.roadsal import RoadSal
+    from gazedrive.train.driver_inputs import ATTENTION_CACHE
+
+    reader = DatasetReader(data)
+    frames = [torch.from_numpy(reader.load_frames(e)[:37].copy()) for e in (0, 1, 2)]
+    ids = torch.cat([torch.full((len(f),), e) for e, f in zip((0, 1, 2), frames, strict=True)])
+    torch.manual_seed(0)
+    net = RoadSal()
+    ATTENTION_CACHE.clear()
+    first = precompute_attention(net, torch.cat(frames[:2]), 16, ids[:74])
+    alone = [precompute_attention(net, f, 16) for f in frames]  # no cache: each episode alone
+    assert torch.equal(first, torch.cat(alone[:2]))
+    entry = ATTENTION_CACHE.for_model(net, 16)
+    assert len(entry) == 2
+    # The next round: the same two episodes and a new one; the old ones are the cached tensors.
+    cached = dict(entry)
+    again = precompute_attention(net, torch.cat(frames), 16, ids)
+    assert torch.equal(again, torch.cat(alone)) and len(entry) == 3
+    assert all(any(v is c for v in entry.values()) for c in cached.values())
+    with torch.no_grad():
+        net.fc.bias += 1.0  # other weights: computed afresh, not read from the cache
+    moved = precompute_attention(net, torch.cat(frames[:2]), 16, ids[:74])
+    assert not torch.allclose(moved, first)
+    assert torch.equal(moved, torch.cat([precompute_attention(net, f, 16) for f in frames[:2]]))

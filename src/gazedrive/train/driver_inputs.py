@@ -4,6 +4,11 @@ precomputed once for every frame."""
 
 from __future__ import annotations
 
+import hashlib
+import itertools
+from collections import OrderedDict
+
+import numpy as np
 import torch
 from torch import nn
 
@@ -53,9 +58,21 @@ def driver_input(
 
 
 @torch.inference_mode()
-def precompute_attention(model: nn.Module, frames: torch.Tensor, batch_size: int) -> torch.Tensor:
+def precompute_attention(
+    model: nn.Module,
+    frames: torch.Tensor,
+    batch_size: int,
+    episodes: torch.Tensor | None = None,
+) -> torch.Tensor:
     """Low-resolution attention for every frame, once: RoadSal's raw 48×48 output or Net1's
-    logits; :func:`driver_input` finishes them per batch exactly as the Pipeline does."""
+    logits; :func:`driver_input` finishes them per batch exactly as the Pipeline does.
+
+    With ``episodes`` (each frame's episode id, frames grouped by episode), each episode is
+    computed on its own, in batches from its first frame, so its output is a function of
+    the weights and its frames alone, and is kept in an in-process cache
+    (:data:`ATTENTION_CACHE`): a DAgger round re-trains on the previous rounds' episodes
+    with the same frozen net, and recomputing them would cost more than the round's
+    training; a cached episode gives the very values a recomputation would."""
     model = model.eval()
     kind = (
         "autotasksal"
@@ -64,8 +81,57 @@ def precompute_attention(model: nn.Module, frames: torch.Tensor, batch_size: int
         if isinstance(model, SalFCN)
         else "roadsal"
     )
+    if episodes is None:
+        return _batched(kind, model, frames, batch_size)
+    ids = episodes.numpy()
+    bounds = [0, *(np.flatnonzero(ids[1:] != ids[:-1]) + 1).tolist(), len(ids)]
+    cache = ATTENTION_CACHE.for_model(model, batch_size)
+    outputs = []
+    for a, b in itertools.pairwise(bounds):
+        chunk = frames[a:b]
+        key = _digest(chunk)
+        if key not in cache:
+            cache[key] = _batched(kind, model, chunk, batch_size)
+        outputs.append(cache[key])
+    return torch.cat(outputs) if outputs else torch.zeros(0)
+
+
+def _batched(kind: str, model: nn.Module, frames: torch.Tensor, batch_size: int) -> torch.Tensor:
     outputs = []
     for start in range(0, len(frames), batch_size):
         x = frames_to_input(frames[start : start + batch_size])
         outputs.append(low_res_attention(kind, model, x))
     return torch.cat(outputs) if outputs else torch.zeros(0)
+
+
+def _digest(tensor: torch.Tensor) -> str:
+    data = np.ascontiguousarray(tensor.numpy())
+    return f"{data.shape}:{hashlib.blake2b(data.tobytes(), digest_size=16).hexdigest()}"
+
+
+class AttentionCache:
+    """Per-episode attention outputs of the last :attr:`models` frozen nets used (keyed by
+    their weights and the batch size, then by the episode's frame bytes)."""
+
+    models = 2  # a DAgger run needs one; two also keep model2 beside model2_speed
+
+    def __init__(self) -> None:
+        self._entries: OrderedDict[str, dict[str, torch.Tensor]] = OrderedDict()
+
+    def for_model(self, model: nn.Module, batch_size: int) -> dict[str, torch.Tensor]:
+        digest = hashlib.blake2b(digest_size=16)
+        for name, tensor in model.state_dict().items():
+            digest.update(name.encode())
+            digest.update(np.ascontiguousarray(tensor.detach().cpu().numpy()).tobytes())
+        key = f"{type(model).__name__}:{batch_size}:{digest.hexdigest()}"
+        entry = self._entries.pop(key, None) or {}
+        self._entries[key] = entry  # most recent last
+        while len(self._entries) > self.models:
+            self._entries.popitem(last=False)
+        return entry
+
+    def clear(self) -> None:
+        self._entries.clear()
+
+
+ATTENTION_CACHE = AttentionCache()

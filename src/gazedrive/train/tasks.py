@@ -176,7 +176,7 @@ class DriverTask(Task):
             )
         for data in (self.fit_data, self.val_data):
             data["attn"] = precompute_attention(
-                self.attention, data["frames"], config.eval_batch_size
+                self.attention, data["frames"], config.eval_batch_size, data["episode"]
             )
 
     metric_keys = ("loss", "mse_steer", "mse_gas", "mse_brake")
