@@ -12,6 +12,13 @@ RoadSal batch (300) and the driver batch (64), for
 Steps of the variants are interleaved (A B C A B C ...) so a change in machine load hits
 all of them alike; the median step time is reported.
 
+Work and peak: the FLOPs of one training step per image (forward and backward, counted by
+``torch.utils.flop_counter`` on the plain loop: the same model), and the default variant's
+GFLOP/s as a share of an estimated fp32 peak of the cores used: threads × clock (the
+``cpu MHz`` of /proc/cpuinfo, the clock at the time, not the turbo ceiling) × FLOPs per
+cycle from the CPU flags (two FMA pipes: 64 with AVX-512, 32 with AVX2 + FMA). bf16/AMX
+peaks are higher; the share is stated against fp32.
+
 Precision check (--data): the same seed and data trained in fp32 and in bf16 (fp32 master
 weights), validation loss compared epoch by epoch with the fp32 weights. This decides
 which tasks `--precision auto` runs in bf16 (gazedrive.train.defaults.BF16_AUTO_TASKS).
@@ -119,6 +126,29 @@ def speed(task: str, batch: int, steps: int) -> list[tuple[str, float]]:
     return [*rates, (f"=> gazedrive default (--precision auto = {auto})", dict(rates)[default])]
 
 
+def flops_per_image(task: str, batch: int = 8) -> float:
+    """FLOPs of one training step (forward + backward) per image, counted on the plain loop."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    loop = PlainLoop(task, synthetic(task, batch))
+    with FlopCounterMode(display=False) as counter:
+        loop.train_step(torch.arange(batch))
+    return counter.get_total_flops() / batch
+
+
+def fp32_peak_gflops(threads: int) -> tuple[float, str]:
+    """An estimate of the fp32 peak of ``threads`` cores, and how it was estimated."""
+    try:
+        info = Path("/proc/cpuinfo").read_text().splitlines()
+    except OSError:
+        return float("nan"), "no /proc/cpuinfo"
+    flags = next((line for line in info if line.startswith("flags")), "").split()
+    mhz = next((float(line.split(":")[1]) for line in info if line.startswith("cpu MHz")), 0.0)
+    per_cycle = 64 if "avx512f" in flags else 32 if {"avx2", "fma"} <= set(flags) else 8
+    peak = threads * mhz / 1000 * per_cycle
+    return peak, f"{threads} cores × {mhz / 1000:.2f} GHz × {per_cycle} fp32 FLOPs/cycle"
+
+
 def precision_check(
     task: str, data: str, epochs: int, batch: int | None, lr: float | None
 ) -> list[str]:
@@ -190,6 +220,14 @@ def main() -> int:
         base = rates[0][1]
         block = [f"{task} training, batch {batch}, median of {args.steps} steps:"]
         block += [f"  {name:48s} {rate:8.1f} images/s   ×{rate / base:.2f}" for name, rate in rates]
+        flops = flops_per_image(task)
+        peak, how = fp32_peak_gflops(torch.get_num_threads())
+        achieved = flops * rates[-1][1] / 1e9
+        block.append(
+            f"  work: {flops / 1e6:.0f} MFLOP per image per training step; the default "
+            f"reaches {achieved:.1f} GFLOP/s = {achieved / peak:.0%} of an estimated fp32 peak "
+            f"of {peak:.0f} GFLOP/s ({how})"
+        )
         print("\n".join(block), flush=True)
         lines += [*block, ""]
     if args.data:

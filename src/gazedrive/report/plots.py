@@ -10,6 +10,7 @@ import matplotlib
 matplotlib.use("Agg")  # headless: figures go to files only
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.ticker import MaxNLocator
 
 from gazedrive import machine
 from gazedrive.io import atomic_path
@@ -128,4 +129,5 @@ def dagger_curves(path: Path, curves: Mapping[str, Sequence[Mapping]]) -> Path:
     left.legend(fontsize=7)
     for ax in (left, right):
         ax.grid(alpha=0.3)
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))  # rounds are whole numbers
     return _save(fig, path)
