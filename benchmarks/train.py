@@ -52,7 +52,11 @@ def synthetic(task: str, n: int) -> dict[str, torch.Tensor]:
     frames[:, -12:] = 0
     if task == "roadsal":
         return {"frames": frames, "targets": torch.rand(n, 48, 48, generator=g)}
-    return {"frames": frames, "actions": torch.rand(n, 3, generator=g)}
+    return {
+        "frames": frames,
+        "actions": torch.rand(n, 3, generator=g),
+        "speed": torch.rand(n, generator=g) * 100,  # recorded per frame; unused by Model1
+    }
 
 
 class SyntheticRoadSal(RoadSalTask):
@@ -66,6 +70,7 @@ class SyntheticDriver(DriverTask):
     def __init__(self, n: int) -> None:
         self.fit_data = self.val_data = synthetic("driver", n)
         self.kind, self.attention, self.floor = "raw", None, 0.0
+        self.fusion, self.history = "multiply", 1  # the paper's Model1: one frame, no fusion
         self.module = self.saved = Driver()
         self.resolved, self.episodes = {}, {}
 
