@@ -8,9 +8,10 @@ from gazedrive.cli.common import add_ray
 
 EPILOG = """\
 stages: collect → gaze synth → sync → salmaps → per seed: train roadsal, model1 (Net2),
-net1 (AutoTaskSal), model2, model3, salfcn (seed 0 only below paper scale) → the driving section (per driving seed and model: the
-driver given the speed, then DAgger rounds with the oracle) → evaluate (Table 1, saliency
-metrics, closed loop on held-out tracks) → video (the best driver's drive, MP4) → report.
+net1 (AutoTaskSal), model2, model3, salfcn (seed 0 only below the paper scale) → the
+driving section (per driving seed and model: the driver given the speed, then DAgger rounds
+with the oracle) → evaluate (Table 1, saliency metrics, closed loop on held-out tracks) →
+video (the best driver's drive, MP4) → report.
 A finished stage leaves a marker in OUT/stages/, so re-running the same command after a
 kill continues where it stopped.
 
