@@ -23,6 +23,7 @@ network policy, a batch changes its float results only in the last bits).
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable, Sequence
 from dataclasses import asdict
 
@@ -185,19 +186,11 @@ def run_groups(
     cluster instead of ``workers`` processes (:class:`gazedrive.parallel.Executor`): the
     same groups, so the same results.
     """
+    options = {"oracle": oracle, "progress": progress, "desc": desc, "ray": ray}
     (results,) = run_jobs(
-        [(specs, make_policy)],
-        camera,
-        frame_size,
-        workers,
-        oracle,
-        progress,
-        desc,
-        group_size,
-        history,
-        ray,
-        make_env,
-    )
+        [(specs, make_policy)], camera, frame_size, workers, **options,
+        group_size=group_size, history=history, make_env=make_env,
+    )  # fmt: skip
     return results
 
 
@@ -227,7 +220,7 @@ def run_jobs(
         steps = tuple(history or getattr(make_policy, "history", (1, 1)))
         env = make_env or getattr(make_policy, "make_env", None)
         starts = group_starts(len(specs), group_size)
-        for a, b in zip(starts, [*starts[1:], len(specs)], strict=True):
+        for a, b in itertools.pairwise([*starts, len(specs)]):
             group = [asdict(s) for s in specs[a:b]]
             tasks.append((group, camera, frame_size, oracle, make_policy, steps, env))
             owners.append(j)
