@@ -329,3 +329,34 @@ def test_any_frame_size():
         HoodRenderer(cam).render([([(0, 0), (1, 0), (1, 1)], ROAD)], BG, GRASS, (0, 0), 0.0)
     with pytest.raises(ValueError, match="needs all five"):
         HoodRenderer(cam).render(straight_road())
+
+
+@pytest.mark.parametrize("supersample", [1, 2, 3, 4])
+def test_frame_is_the_rounded_block_mean_of_the_supersampled_image(drive, supersample):
+    # PIL's reduce() is used where it is exact (s² a power of two), numpy elsewhere: either
+    # way the frame must be (sum + s²/2) // s² of each block of the drawn image.
+    camera, _, poses, _, _, worlds = drive
+    road_poly, bg, grass = worlds[150]
+    x, y, h = poses[150]
+    renderer = HoodRenderer(camera, supersample=supersample)
+    frame = renderer.render(road_poly, bg, grass, (x, y), h)
+    s = supersample
+    big = np.asarray(renderer._image).astype(np.int64)
+    blocks = big.reshape(camera.height, s, camera.width, s, 3).sum((1, 3))
+    np.testing.assert_array_equal(frame, (blocks + (s * s) // 2) // (s * s))
+
+
+def test_core_polygon_fill_equals_imagedraw_polygon():
+    # The renderer calls PIL's core with flat coordinates and a cached ink; the public
+    # ImageDraw.polygon with point pairs and an RGB fill must paint the same pixels.
+    from PIL import Image, ImageDraw
+
+    rng = np.random.default_rng(0)
+    fast, public = Image.new("RGB", (200, 160)), Image.new("RGB", (200, 160))
+    core, draw = ImageDraw.Draw(fast).draw, ImageDraw.Draw(public)
+    for _ in range(300):
+        quad = rng.uniform(-40, 240, (4, 2))
+        colour = tuple(int(c) for c in rng.integers(0, 256, 3))
+        core.draw_polygon(quad.reshape(-1).tolist(), core.draw_ink(colour), 1)
+        draw.polygon([tuple(p) for p in quad.tolist()], fill=colour)
+    np.testing.assert_array_equal(np.asarray(fast), np.asarray(public))

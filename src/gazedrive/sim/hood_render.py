@@ -45,6 +45,18 @@ def grass_squares() -> np.ndarray:
 _GRASS = grass_squares()  # covers CarRacing's playfield, [-PLAYFIELD, PLAYFIELD]²
 
 
+def _reduce_is_exact(s: int) -> bool:
+    """Whether PIL's ``Image.reduce(s)`` gives the exact rounded mean of each s × s block
+    (``(sum + s²/2) // s²``), checked on a random probe: its fixed-point division is exact
+    where s² is a power of two, off by one elsewhere; checked, not assumed, per Pillow."""
+    if s < 2:
+        return False
+    probe = np.random.default_rng(0).integers(0, 256, (4 * s, 4 * s, 3), dtype=np.uint8)
+    blocks = probe.reshape(4, s, 4, s, 3).astype(np.int64).sum((1, 3))
+    exact = (blocks + (s * s) // 2) // (s * s)
+    return bool(np.array_equal(np.asarray(Image.fromarray(probe).reduce(s)), exact))
+
+
 def _color(value: Any) -> tuple[int, int, int]:
     # CarRacing draws with int(c) per channel (truncation); do the same.
     rgb = np.clip(np.asarray(value, dtype=np.float64).reshape(-1)[:3], 0, 255)
@@ -52,21 +64,27 @@ def _color(value: Any) -> tuple[int, int, int]:
 
 
 def _clip(poly: list[tuple[float, float, float]], planes: list[tuple[float, ...]]) -> list:
-    """Sutherland–Hodgman: clip a convex polygon (camera coordinates) to a·v ≥ d planes."""
+    """Sutherland–Hodgman: clip a convex polygon (camera coordinates) to a·v ≥ d planes.
+
+    Unrolled over the three coordinates (a generator per vertex cost twice as much); the
+    arithmetic is the textbook one, term for term."""
     for a, b, c, d in planes:
         if not poly:
             break
+        side = [a * x + b * y + c * z - d for x, y, z in poly]
+        if min(side) >= 0:  # wholly inside this plane: the loop below would copy it
+            continue
         out = []
-        prev = poly[-1]
-        prev_in = a * prev[0] + b * prev[1] + c * prev[2] - d
-        for cur in poly:
-            cur_in = a * cur[0] + b * cur[1] + c * cur[2] - d
+        px, py, pz = poly[-1]
+        prev_in = side[-1]
+        for cur, cur_in in zip(poly, side, strict=True):
             if (cur_in >= 0) != (prev_in >= 0):
                 t = prev_in / (prev_in - cur_in)
-                out.append(tuple(p + t * (q - p) for p, q in zip(prev, cur, strict=True)))
+                qx, qy, qz = cur
+                out.append((px + t * (qx - px), py + t * (qy - py), pz + t * (qz - pz)))
             if cur_in >= 0:
                 out.append(cur)
-            prev, prev_in = cur, cur_in
+            (px, py, pz), prev_in = cur, cur_in
         poly = out
     return poly
 
@@ -110,12 +128,15 @@ class HoodRenderer:
         self.supersample = int(supersample)
         s = self.supersample
         self._image = Image.new("RGB", (camera.width * s, camera.height * s))
-        self._draw = ImageDraw.Draw(self._image)
+        # PIL's core drawing object: ImageDraw.polygon(xy, fill) is this call plus a colour
+        # lookup and argument checks per polygon, about half the cost of drawing a frame.
+        self._core = ImageDraw.Draw(self._image).draw
+        self._exact_reduce = _reduce_is_exact(s)
         self._backgrounds: dict[tuple[int, int, int], Image.Image] = {}
         self._world_key: tuple | None = None
         self._world_ref: list | None = None
         self._quads = np.zeros((0, 4, 2))
-        self._colors: list = []
+        self._inks: list[int] = []  # the core's ink of each polygon's colour
         self._raw_colors = np.zeros((0, 3))
         k_side = (camera.width / 2) / camera.focal_px * (1 + GUARD)
         k_bottom = (camera.height / 2) / camera.focal_px * (1 + GUARD)
@@ -169,9 +190,11 @@ class HoodRenderer:
         """Mean of each s × s block, rounded: exact integer arithmetic, so deterministic."""
         cam, s = self.camera, self.supersample
         w, h = cam.width, cam.height
-        pixels = np.asarray(self._image)  # (H·s, W·s, 3) uint8, read-only
         if s == 1:
-            return pixels.copy()
+            return np.array(self._image)
+        if self._exact_reduce:  # PIL's box reduction, in C: the same rounded means
+            return np.array(self._image.reduce(s))
+        pixels = np.asarray(self._image)  # (H·s, W·s, 3) uint8, read-only
         # Slice-and-add beats ndarray.sum over two strided axes by about 10× here.
         rows = pixels.reshape(h, s, w * s * 3)
         acc = rows[:, 0].astype(np.uint16)
@@ -197,7 +220,7 @@ class HoodRenderer:
                     )
                 quads.append(verts)
             self._quads = np.concatenate(quads, 0)
-            self._colors = [_color(grass_color)] * len(_GRASS) + [None] * len(road_poly)
+            self._inks = [self._ink(_color(grass_color))] * len(_GRASS) + [0] * len(road_poly)
             self._raw_colors = np.full((len(road_poly), 3), np.nan)
             self._world_ref, self._world_key = road_poly, key
         if len(road_poly):
@@ -208,8 +231,11 @@ class HoodRenderer:
             if len(changed):
                 base = len(_GRASS)
                 for i in changed.tolist():
-                    self._colors[base + i] = _color(raw[i])
+                    self._inks[base + i] = self._ink(_color(raw[i]))
                 self._raw_colors = raw
+
+    def _ink(self, rgb: tuple[int, int, int]) -> int:
+        return self._core.draw_ink(rgb)
 
     def _background(self, bg: tuple[int, int, int]) -> Image.Image:
         image_bg = self._backgrounds.get(bg)
@@ -247,16 +273,16 @@ class HoodRenderer:
         cx, cy = cam.center
         zk = np.maximum(z[keep], cam.near)
         pix = np.stack([(cx + f * x[keep] / zk) * s, (cy + f * y[keep] / zk) * s], -1)
-        pix_list = pix.tolist()
+        # Flat [x0, y0, x1, y1, ...] lists: the core reads them as it reads point pairs.
+        flat = pix.reshape(len(keep), -1).tolist()
         inside_k = inside[keep].tolist()
-        xyz_list = cam_xyz[keep].tolist()
-        colors = self._colors
-        draw = self._draw.polygon
+        inks = self._inks
+        draw = self._core.draw_polygon
         for j, i in enumerate(keep.tolist()):
             if inside_k[j]:
-                draw([tuple(p) for p in pix_list[j]], fill=colors[i])
+                draw(flat[j], inks[i], 1)
                 continue
-            clipped = _clip([tuple(v) for v in xyz_list[j]], self._planes)
+            clipped = _clip([tuple(v) for v in cam_xyz[i].tolist()], self._planes)
             if len(clipped) >= 3:
                 pts = [((cx + f * px / pz) * s, (cy + f * py / pz) * s) for px, py, pz in clipped]
-                draw(pts, fill=colors[i])
+                draw(pts, inks[i], 1)
