@@ -3,7 +3,8 @@ processes or on a Ray cluster. Collection and every closed-loop drive (evaluatio
 go through :class:`Executor`, so there is one code path with two backends.
 
 - local (``ray=None``): ``workers`` spawned processes (pygame/SDL state must not be
-  forked); with one worker or one job, in this process.
+  forked), kept for the next map of this process; with one worker or one job, in this
+  process.
 - Ray (``ray="auto"``, an address such as ``10.0.0.1:6379`` or ``ray://host:10001``, or
   ``"local"`` for a fresh instance on this machine): one task per job, one CPU each,
   scheduled by Ray over the whole cluster, so ``workers`` is not used. If Ray is already
@@ -20,6 +21,7 @@ Ray is an optional extra (``pip install 'gazedrive[ray]'``): it is imported only
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import multiprocessing as mp
 import socket
@@ -36,6 +38,34 @@ RAY_HELP = (
     f"machine); --workers is then unused. Needs {INSTALL_HINT}, gazedrive on every node and "
     "the folders on a filesystem every node shares"
 )
+
+
+# Local pools outlive one map: a spawned worker takes about 1.7 s to start and import torch
+# and the simulator, and DAgger alone maps 7 times per driver. Kept per (workers,
+# initializer), ended at exit or when a map fails.
+_POOLS: dict[tuple[int, Callable[[], None] | None], Any] = {}
+
+
+def _pool(workers: int, initializer: Callable[[], None] | None) -> Any:
+    key = (workers, initializer)
+    if key not in _POOLS:
+        ctx = mp.get_context("spawn")  # pygame/SDL state must not be forked
+        _POOLS[key] = ctx.Pool(workers, initializer=initializer)
+    return _POOLS[key]
+
+
+def _drop_pool(workers: int, initializer: Callable[[], None] | None) -> None:
+    pool = _POOLS.pop((workers, initializer), None)
+    if pool is not None:
+        pool.terminate()
+        pool.join()
+
+
+@atexit.register
+def shutdown_pools() -> None:
+    """End every kept worker pool (at exit; callable any time, the next map starts anew)."""
+    for workers, initializer in list(_POOLS):
+        _drop_pool(workers, initializer)
 
 
 def require_ray() -> Any:
@@ -91,9 +121,14 @@ class Executor:
             for job in jobs:
                 yield fn(job)
             return
-        ctx = mp.get_context("spawn")  # pygame/SDL state must not be forked
-        with ctx.Pool(min(self.workers, len(jobs)), initializer=self.initializer) as pool:
+        pool = _pool(self.workers, self.initializer)
+        finished = False
+        try:
             yield from pool.imap(fn, jobs)
+            finished = True
+        finally:
+            if not finished:  # an error, Ctrl-C or a caller that stopped early: jobs still
+                _drop_pool(self.workers, self.initializer)  # queued must not run on
 
     def _map_ray(self, fn: Callable[[Any], Any], jobs: list) -> Iterator[Any]:
         ray = require_ray()
