@@ -33,7 +33,14 @@ def test_reproduce_test_scale_runs_every_stage_and_resumes(tmp_path, capsys):
     numbers = _finite_numbers(results)
     assert numbers and all(math.isfinite(x) for x in numbers)
     report = (out / "report" / "report.md").read_text()
-    sections = ("Table 1", "Saliency metrics", "Closed-loop", "DAgger", "Training curves", "look at")
+    sections = (
+        "Table 1",
+        "Saliency metrics",
+        "Closed-loop",
+        "DAgger",
+        "Training curves",
+        "look at",
+    )
     for section in sections:
         assert section in report
     assert "SalFCN" in report and "the mean training map on" in report  # beats it or not
@@ -66,6 +73,25 @@ def test_reproduce_test_scale_runs_every_stage_and_resumes(tmp_path, capsys):
     assert err.count("skipped (complete") == 15 and "running" not in err
     timings = json.loads((out / "timings.json").read_text())
     assert all(t["skipped"] for t in timings.values())
+    # Adding an attention driver's driving section runs its two stages and evaluate →
+    # report again, nothing of the paper's training.
+    args = ["reproduce", "--scale", "test", "--out", str(out), "--driving-models", "model1,model3"]
+    assert main(args) == 0
+    err = capsys.readouterr().err
+    ran = {
+        line.split("]")[1].split(" running")[0].strip()
+        for line in err.splitlines()
+        if "running" in line
+    }
+    assert ran == {
+        "train model3_speed seed 0",
+        "dagger model3_dagger seed 0",
+        "evaluate",
+        "video",
+        "report",
+    }
+    results = json.loads((out / "eval" / "results.json").read_text())
+    assert "Model3 speed+DAgger" in results["closed_loop"]["drivers"]
     # Every scale records through the hood camera, and closed loop drove through it too.
     assert results["closed_loop"]["camera"] == "hood"
     assert json.loads((out / "data" / "meta" / "info.json").read_text())["camera"] == "hood"

@@ -18,13 +18,16 @@ kill continues where it stopped.
 scales:
   test     5 short episodes, 1 seed, 1 epoch, one tiny DAgger round: checks every stage runs
   quick    10 episodes, 2 seeds, a few epochs, Model1's driving section: a first look
-  default  10 episodes, 3 seeds, the driving section for seed 0 × 3 models (~half an hour)
+  default  10 episodes, 3 seeds, Model1's driving section on seed 0 (~15 minutes on 2 cores)
   paper    the paper's sizes: about 28,000 saliency frames, RoadSal batch 300, 3 seeds,
            the driving section for 3 seeds × 3 models (hours)
 
 examples:
   gazedrive reproduce --scale quick --out runs/quick
   gazedrive reproduce --out runs/repro            # default scale
+  gazedrive reproduce --out runs/repro --driving-models model1,model2,model3
+      # the same run with the attention drivers' driving section too (~8 minutes more);
+      # a finished run keeps its stages and adds only the new drivers' and those after
 """
 
 
@@ -44,8 +47,28 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="the camera every stage sees (default hood, the first-person view; top is "
         "CarRacing's own chase view)",
     )
+    p.add_argument(
+        "--driving-models",
+        type=_models,
+        metavar="M[,M...]",
+        help="the Table 1 drivers the driving section trains with the speed and improves "
+        "with DAgger: some of model1, model2, model3 (default: the scale's; model1 at "
+        "quick and default, all three at paper)",
+    )
     add_ray(p)
     p.set_defaults(func=run)
+
+
+def _models(text: str) -> tuple[str, ...]:
+    from gazedrive.reproduce.scales import DRIVING_MODELS
+
+    models = tuple(m.strip() for m in text.split(",") if m.strip())
+    unknown = [m for m in models if m not in DRIVING_MODELS]
+    if unknown or not models:
+        raise argparse.ArgumentTypeError(
+            f"expected some of {', '.join(DRIVING_MODELS)} separated by commas, got {text!r}"
+        )
+    return tuple(dict.fromkeys(models))  # in the given order, each once
 
 
 def run(args: argparse.Namespace) -> int:
@@ -57,6 +80,8 @@ def run(args: argparse.Namespace) -> int:
     scale = SCALES[args.scale]
     if args.camera:
         scale = dataclasses.replace(scale, camera=args.camera)
+    if args.driving_models:
+        scale = dataclasses.replace(scale, driving_models=args.driving_models)
     timings = reproduce(scale, args.out, ray=args.ray)
     total = sum(t["seconds"] for t in timings.values())
     print(

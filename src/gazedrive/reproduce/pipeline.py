@@ -166,7 +166,11 @@ def build_stages(scale: Scale, out: Path, ray: str | None = None) -> list[Stage]
     rollouts, closed loop) on a Ray cluster. It is no setting of a stage: the outputs are
     the same, so a rerun with or without it resumes the same stages."""
     data = out / "data"
-    base = scale.to_dict()
+    # What a stage's marker hashes: the scale, less the driving models for every stage but
+    # evaluate → report, so adding a model (--driving-models) runs only its own stages and
+    # the ones after, never the paper's training again.
+    every = scale.to_dict()
+    base = {k: v for k, v in every.items() if k != "driving_models"}
     stages = [
         Stage("collect", lambda: _collect(scale, data, ray), base),
         Stage("gaze synth", lambda: _gaze(data), base),
@@ -187,9 +191,9 @@ def build_stages(scale: Scale, out: Path, ray: str | None = None) -> list[Stage]
 
             stages.append(Stage(f"train {folder} seed {seed}", run, {**base, "seed": seed}))
     stages += _driving_stages(scale, data, out, base, ray)
-    stages.append(Stage("evaluate", lambda: _evaluate(scale, out, ray), base))
-    stages.append(Stage("video", lambda: _video(scale, out), base))
-    stages.append(Stage("report", lambda: _report(out), base))
+    stages.append(Stage("evaluate", lambda: _evaluate(scale, out, ray), every))
+    stages.append(Stage("video", lambda: _video(scale, out), every))
+    stages.append(Stage("report", lambda: _report(out), every))
     return stages
 
 

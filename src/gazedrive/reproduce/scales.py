@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 from gazedrive.config import StageConfig
 
+DRIVING_MODELS = ("model1", "model2", "model3")  # the Table 1 drivers a driving section takes
+
 
 @dataclass(frozen=True)
 class Scale(StageConfig):
@@ -39,7 +41,7 @@ class Scale(StageConfig):
     salfcn_seeds: int | None = None
     # The driving section (beyond the paper): drivers given the speed, then DAgger rounds.
     driving_seeds: int = 0  # seeds of it (0: no driving section)
-    driving_models: tuple[str, ...] = ("model1", "model2", "model3")
+    driving_models: tuple[str, ...] = DRIVING_MODELS
     dagger_rounds: int = 3
     dagger_drives: int = 8  # tracks driven per round
     dagger_epochs: int = 2  # fine-tuning epochs per round
@@ -53,6 +55,12 @@ class Scale(StageConfig):
         if self.seeds < 1:
             raise ValueError("seeds must be ≥ 1")
         object.__setattr__(self, "driving_models", tuple(self.driving_models))
+        unknown = [m for m in self.driving_models if m not in DRIVING_MODELS]
+        if unknown or not self.driving_models:
+            raise ValueError(
+                f"driving_models must be some of {', '.join(DRIVING_MODELS)}, got "
+                f"{', '.join(self.driving_models) or 'none'}"
+            )
         if not 0 <= self.driving_seeds <= self.seeds:
             raise ValueError("driving_seeds must be between 0 and seeds")
         if self.salfcn_seeds is not None and not 0 <= self.salfcn_seeds <= self.seeds:
@@ -105,11 +113,13 @@ SCALES = {
         dagger_steps=400,
         driving_tracks=4,
     ),
-    # Sized for about half an hour on 2 CPU cores (BENCHMARKS.md has the stage times): 3
-    # seeds, the fewest for which the report calls a difference; SalFCN and the driving
-    # section on seed 0 (benchmarks/driving.py drives Model1 + speed + DAgger over 3 seeds).
-    # RoadSal's batch is 100, not the paper's 300: with ~6,000 training maps, batch 300
-    # gives too few SGD steps to learn.
+    # Sized for 15 minutes on 2 CPU cores (BENCHMARKS.md has the stage times): 3 seeds,
+    # the fewest for which the report calls a difference; SalFCN and the driving section
+    # (Model1 given the speed, then DAgger) on seed 0. The attention drivers' driving
+    # section costs about 8 more minutes (Model2 runs RoadSal on every closed-loop frame) and
+    # at one seed cannot rank them: `--driving-models model1,model2,model3` adds it, and
+    # `paper` runs it over 3 seeds. RoadSal's batch is 100, not the paper's 300: with
+    # ~6,000 training maps, batch 300 gives too few SGD steps to learn.
     "default": Scale(
         "default",
         episodes=10,
@@ -125,6 +135,7 @@ SCALES = {
         closed_loop_steps=1000,
         salfcn_seeds=1,
         driving_seeds=1,
+        driving_models=("model1",),
         dagger_rounds=3,
         dagger_drives=6,
         dagger_epochs=1,

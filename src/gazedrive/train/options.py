@@ -212,7 +212,13 @@ class TrainOptions(StageConfig):
         },
     )
     eval_batch_size: int = field(
-        default=500, metadata={"help": "validation batch", "positive": True}
+        default=64,
+        metadata={
+            # Measured on 2 AVX2 cores: the driver validates at 3,300 frames/s in batches of
+            # 64, 2,200 in batches of 500 (its activations then outgrow the caches).
+            "help": "validation batch (and the frozen attention net's, precomputing its maps)",
+            "positive": True,
+        },
     )
     world_size: int = field(
         default=1, metadata={"help": "data-parallel processes (set by torchrun)"}
