@@ -154,7 +154,7 @@ def worker_share(run: Path, seeds: list[int], steps: int) -> list[str]:
     from gazedrive.models.backend_build import Unavailable
 
     torch.set_num_threads(1)
-    backends = {"torch fp32": Pipeline.from_run(run).act}
+    backends = {"torch fp32": RunPolicy(run)()}  # what evaluation's workers build
     with contextlib.suppress(Unavailable):  # onnxruntime is an optional extra
         backends["ONNX Runtime fp32"] = load_backend(run, "onnx")
     lines = []

@@ -57,6 +57,13 @@ def driver_input(
     return stack_history(x, k)
 
 
+# The frozen attention net's batch when precomputing its maps: fixed, not the validation
+# batch, because a batch shape can move a convolution's outputs in their last bits, and a
+# driver trained on the maps (Model2 most) amplifies that; 64 is the fastest measured on 2
+# AVX2 cores (RoadSal 490 frames/s, 450 in batches of 500).
+ATTENTION_BATCH = 64
+
+
 @torch.inference_mode()
 def precompute_attention(
     model: nn.Module,

@@ -216,7 +216,7 @@ class TrainOptions(StageConfig):
         metadata={
             # Measured on 2 AVX2 cores: the driver validates at 3,300 frames/s in batches of
             # 64, 2,200 in batches of 500 (its activations then outgrow the caches).
-            "help": "validation batch (and the frozen attention net's, precomputing its maps)",
+            "help": "validation batch",
             "positive": True,
         },
     )

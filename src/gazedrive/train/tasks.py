@@ -33,7 +33,12 @@ from gazedrive.models.io import ATTENTION_FILE, WEIGHTS_FILE, load_model, save_m
 from gazedrive.models.roadsal import RoadSal, RoadSalConfig
 from gazedrive.models.salfcn import SalFCN
 from gazedrive.train.config import TrainConfig
-from gazedrive.train.driver_inputs import driver_config, driver_input, precompute_attention
+from gazedrive.train.driver_inputs import (
+    ATTENTION_BATCH,
+    driver_config,
+    driver_input,
+    precompute_attention,
+)
 
 
 def model_input(frames: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
@@ -176,7 +181,7 @@ class DriverTask(Task):
             )
         for data in (self.fit_data, self.val_data):
             data["attn"] = precompute_attention(
-                self.attention, data["frames"], config.eval_batch_size, data["episode"]
+                self.attention, data["frames"], ATTENTION_BATCH, data["episode"]
             )
 
     metric_keys = ("loss", "mse_steer", "mse_gas", "mse_brake")
