@@ -7,6 +7,7 @@ import math
 
 import imageio_ffmpeg
 import numpy as np
+import pytest
 from PIL import Image
 
 from gazedrive.cli import main
@@ -92,6 +93,19 @@ def test_reproduce_test_scale_runs_every_stage_and_resumes(tmp_path, capsys):
     }
     results = json.loads((out / "eval" / "results.json").read_text())
     assert "Model3 speed+DAgger" in results["closed_loop"]["drivers"]
+    # The same closed loop on ONNX Runtime fp32: each run checked within 1e-5 of torch's
+    # actions, then its 40-step drives land on the same tiles as torch's.
+    scale = ["--tracks", "1", "--driving-tracks", "1", "--max-steps", "40"]
+    assert main(["evaluate", str(out), *scale, "--backend", "onnx"]) == 0
+    onnx = json.loads((out / "eval" / "results.json").read_text())
+    assert onnx["config"]["backend"] == "onnx" and results["config"]["backend"] == "torch"
+    for name, entry in results["closed_loop"]["drivers"].items():
+        for mine, theirs in zip(
+            entry["per_seed"], onnx["closed_loop"]["drivers"][name]["per_seed"], strict=True
+        ):
+            assert theirs["lap_fraction"] == mine["lap_fraction"], name
+            assert theirs["reward"] == pytest.approx(mine["reward"], abs=1e-3), name
+    assert list((out / "runs" / "seed_0" / "model2" / "backend").glob("*-onnx.onnx"))
     # Every scale records through the hood camera, and closed loop drove through it too.
     assert results["closed_loop"]["camera"] == "hood"
     assert json.loads((out / "data" / "meta" / "info.json").read_text())["camera"] == "hood"

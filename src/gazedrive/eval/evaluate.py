@@ -30,7 +30,8 @@ from gazedrive.eval.offline import ACTIONS, evaluate_run
 from gazedrive.eval.perfect_gaze import policy_for
 from gazedrive.eval.stats import bootstrap_ci, paired_difference
 from gazedrive.io import atomic_path, write_json
-from gazedrive.models.pipeline import Pipeline
+from gazedrive.models.backend import BackendPolicy, check_exact_backend
+from gazedrive.models.pipeline import Pipeline, RunPolicy
 from gazedrive.parallel import require_ray
 from gazedrive.sim.drive import DriveSpec
 from gazedrive.sim.lockstep import Job, run_jobs
@@ -44,6 +45,7 @@ DRIVING = {
 }
 ATTENTION = {"RoadSal": "roadsal", "Net1": "net1", "SalFCN": "salfcn"}  # SalFCN: where trained
 PAPER_TABLE1 = {"Model1": 0.01369, "Model2": 0.01145, "Model3": 0.034}
+CLOSED_LOOP_BACKENDS = ("torch", "onnx")  # exact ones only: int8 changes the actions
 
 
 @dataclass(frozen=True)
@@ -64,6 +66,16 @@ class EvaluateConfig(StageConfig):
     )
     workers: int = field(
         default=2, metadata={"help": "parallel closed-loop processes", "positive": True}
+    )
+    backend: str = field(
+        default="torch",
+        metadata={
+            "help": "the drivers' closed-loop backend: torch (fp32, the reference) or onnx "
+            "(ONNX Runtime fp32: ~1.4x faster per frame on 2 AVX2 cores, each run checked "
+            "within 1e-5 of torch's actions first; its last bits differ, and 1000-step "
+            "drives amplify that, so compare runs on one backend)",
+            "choices": CLOSED_LOOP_BACKENDS,
+        },
     )
     saliency_stride: int = field(
         default=5,
@@ -185,7 +197,7 @@ def closed_loop(
         for seed, r in sorted(runs.items()):
             if folder in r:
                 keys.append((name, seed))
-                jobs.append((_specs(tracks, steps), policy_for(r[folder])))
+                jobs.append((_specs(tracks, steps), _policy(r[folder], config.backend)))
     results = run_jobs(jobs, camera, frame_size, config.workers, ray=ray, desc="closed loop")
     for (name, seed), drives in zip(keys, results, strict=True):
         if seed is None:
@@ -202,6 +214,17 @@ def closed_loop(
             keys_ci = ("reward", "lap_fraction", "off_road_fraction", "laps_finished")
             entry["ci"] = _ci_rows(entry["per_seed"], keys_ci)
     return out
+
+
+def _policy(run: Path, backend: str):
+    """The run's closed-loop policy factory on ``backend``. For onnx the graph is built
+    here, once, and its actions on the run's own frames checked against torch's (the
+    workers then only load it); a perfect-gaze driver keeps its own policy."""
+    factory = policy_for(run)
+    if backend == "torch" or not isinstance(factory, RunPolicy):
+        return factory
+    check_exact_backend(run, backend)
+    return BackendPolicy(run, "closed_loop", backend=backend)
 
 
 def _specs(seeds: list[int], steps: int) -> list[DriveSpec]:

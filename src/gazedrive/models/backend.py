@@ -116,10 +116,13 @@ def weights_hash(run: str | Path) -> str:
     return digest.hexdigest()
 
 
-def sample_frames(run: str | Path | None, pipeline: Pipeline, n: int = SAMPLES):
+def sample_frames(
+    run: str | Path | None, pipeline: Pipeline, n: int = SAMPLES, calibration: bool = True
+):
     """Frames to compare on (the run's test episodes) and to calibrate int8 on (its training
-    episodes), stacked for a frame history, with their speeds; random frames without a
-    dataset. Returns (frames, speeds, calibration, calibration speeds, description)."""
+    episodes; None, None without ``calibration``), stacked for a frame history, with their
+    speeds; random frames without a dataset. Returns (frames, speeds, calibration,
+    calibration speeds, description)."""
     data = RunInfo.read(run).data if run else None
     if data and (Path(data) / "meta").is_dir():
         reader = DatasetReader(data)
@@ -127,7 +130,7 @@ def sample_frames(run: str | Path | None, pipeline: Pipeline, n: int = SAMPLES):
         train = reader.episode_indices("train") or test
         return (
             *episode_frames(reader, test, pipeline, n),
-            *episode_frames(reader, train, pipeline, n),
+            *(episode_frames(reader, train, pipeline, n) if calibration else (None, None)),
             f"{n} frames of {data} test episodes {test}",
         )
     rng = np.random.default_rng(0)
@@ -293,6 +296,22 @@ def load_backend(run: str | Path, name: str):
         return build(name, pipeline, graphs, calibration, cal_speeds, weights[:12])
     except Unavailable as exc:
         raise Unavailable(f"{run}: backend {name} is not available: {exc}") from exc
+
+
+def check_exact_backend(run: str | Path, name: str) -> float:
+    """Build backend ``name`` of the run and check its actions on the run's sample frames
+    are within :data:`EVAL_TOLERANCE` of torch fp32's; returns the largest difference."""
+    pipeline = Pipeline.from_run(run)
+    frames, speeds, _, _, _ = sample_frames(run, pipeline, calibration=False)
+    speeds = speeds if pipeline.takes_speed else None
+    got, ref = load_backend(run, name)(frames, speeds), pipeline.act(frames, speeds)
+    diff = float(np.abs(np.asarray(got) - ref).max())
+    if not diff <= EVAL_TOLERANCE:
+        raise GazedriveError(
+            f"{run}: backend {name}'s actions differ from torch fp32's by {diff:.2g} "
+            f"(> {EVAL_TOLERANCE:g}); evaluate with --backend torch"
+        )
+    return diff
 
 
 class BackendPolicy:
