@@ -19,6 +19,7 @@ from gazedrive.eval.closed_loop import (
 from gazedrive.sim.lockstep import (
     GROUP_SIZE,
     MIN_GROUPS,
+    DriveGroup,
     DriveSpec,
     group_starts,
     run_groups,
@@ -176,3 +177,26 @@ def test_closed_loop_shows_the_driver_the_camera_it_was_recorded_with(tmp_path, 
     policy = ReplayPolicy(executed)
     drive(policy, config.track_seed(0), max_steps=25, camera=camera, frame_size=size)
     assert np.array_equal(np.stack(policy.seen), episode.frames)
+
+
+def test_the_oracle_drives_without_drawing_frames_and_scores_the_same():
+    # Nobody looks at the oracle's frames: its drives skip the hood render (most of a
+    # step's cost) and must score exactly as drives that draw every frame.
+    from gazedrive.sim.oracle import OracleParams
+
+    specs = [asdict(DriveSpec(seed=s, max_steps=300)) for s in held_out_seeds(2)]
+    oracle = asdict(OracleParams())
+    results = {}
+    for looks in (True, False):
+        group = DriveGroup(specs, "hood", 96, oracle, looks=looks)
+        first = [d.base.frame.copy() for d in group.drives]
+        live, _, _ = group.observe()
+        while live:
+            live, _, _ = group.step(None)
+        drew = [
+            not np.array_equal(d.base.frame, f) for d, f in zip(group.drives, first, strict=True)
+        ]
+        assert drew == [looks] * len(specs)  # blind: the reset frame is still the last one
+        results[looks] = group.close()
+    assert results[False] == results[True]
+    assert all(r["steps"] == 300 and r["lap_fraction"] > 0.2 for r in results[False])

@@ -76,6 +76,10 @@ class CarRacingCameraEnv(gym.Env[dict, np.ndarray]):
         self._track = np.zeros((0, 4))
         self._track_seed = 0
         self._closed = False
+        # False: steps leave the frame as it was (the hood camera draws nothing) — for a
+        # drive whose policy never looks at it, such as the oracle's reference row, where
+        # drawing was most of a step's cost. Reset always draws.
+        self.draw_frames = True
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -92,7 +96,8 @@ class CarRacingCameraEnv(gym.Env[dict, np.ndarray]):
         if self._frame is None:
             raise gym.error.ResetNeeded("call reset() before step()")
         result = self._sim.step(action)  # refuses anything but 3 finite numbers
-        self._frame = self.view.frame(self._sim, result.frame)
+        if self.draw_frames or result.frame is not None:
+            self._frame = self.view.frame(self._sim, result.frame)
         info = self._info(lap_finished=result.lap_finished)
         return self._observation(), result.reward, result.terminated, result.truncated, info
 

@@ -51,11 +51,17 @@ class DriveGroup:
         oracle: dict,
         history: tuple[int, int] = (1, 1),
         make_env: EnvFactory | None = None,
+        looks: bool = True,
     ) -> None:
         self.drives = [
             Drive(DriveSpec(**s), camera, frame_size, oracle, tuple(history), make_env)
             for s in specs
         ]
+        if not looks and make_env is None:
+            # Nobody looks at these frames (the oracle drives on the car's pose): the bare
+            # camera env steps without drawing them, unless the drive records its episode.
+            for drive in self.drives:
+                drive.base.draw_frames = drive.recorder is not None
         self.results: list[dict | None] = [None] * len(self.drives)
 
     def active(self) -> list[int]:
@@ -122,8 +128,9 @@ def _run_group(
     specs, camera, frame_size, oracle, make_policy, history, make_env = args
     for root in {s["record_to"] for s in specs if s.get("record_to")}:
         require_folder(root)  # on a Ray node: the shared dataset folder
-    group = DriveGroup(specs, camera, frame_size, oracle, history, make_env)
-    policy = make_policy() if make_policy is not None else None
+    looks = make_policy is not None
+    group = DriveGroup(specs, camera, frame_size, oracle, history, make_env, looks=looks)
+    policy = make_policy() if looks else None
     takes_gaze = bool(getattr(make_policy, "takes_gaze", False))
     live, frames, speeds = group.observe()
     while live:
