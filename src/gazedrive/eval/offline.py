@@ -11,6 +11,7 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from gazedrive import constants as K
 from gazedrive.data.frames import history_index
@@ -26,7 +27,7 @@ def predict_episodes(
     pipeline: Pipeline,
     reader: DatasetReader,
     episodes: Iterable[int],
-    batch_size: int = 500,
+    batch_size: int = 64,  # the fastest measured on 2 AVX2 cores (activations stay in cache)
     maps_of: Callable[[int], np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(predicted, oracle) actions, each (N, 3), over the frames of ``episodes`` (stacked as
@@ -63,7 +64,8 @@ def evaluate_run(
 ) -> dict[str, float]:
     """Table 1 row of one driver run on the given (test) episodes (a perfect-gaze driver with
     the dataset's own gaze maps of them)."""
-    pipeline = Pipeline.from_run(run)
+    # channels_last weights: the frames arrive so (a permuted NHWC view); 1.2x faster here.
+    pipeline = Pipeline.from_run(run).to(memory_format=torch.channels_last)
     info = RunInfo.read(run)
     predicted, target = predict_episodes(
         pipeline, reader, list(episodes), maps_of=lambda i: episode_maps(info, reader, i)
