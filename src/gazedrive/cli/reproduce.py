@@ -18,7 +18,7 @@ kill continues where it stopped.
 scales:
   test     5 short episodes, 1 seed, 1 epoch, one tiny DAgger round: checks every stage runs
   quick    10 episodes, 2 seeds, a few epochs, Model1's driving section: a first look
-  default  10 episodes, 3 seeds, Model1's driving section on seed 0 (~15 minutes on 2 cores)
+  default  10 episodes, 3 seeds, Model1's driving section on seed 0 (15–17 minutes on 2 cores)
   paper    the paper's sizes: about 28,000 saliency frames, RoadSal batch 300, 3 seeds,
            the driving section for 3 seeds × 3 models (hours)
 

@@ -113,7 +113,7 @@ SCALES = {
         dagger_steps=400,
         driving_tracks=4,
     ),
-    # Sized for 15 minutes on 2 CPU cores (BENCHMARKS.md has the stage times): 3 seeds,
+    # Sized for 15 minutes on 2 quiet CPU cores (BENCHMARKS.md: 874–1039 s): 3 seeds,
     # the fewest for which the report calls a difference; SalFCN and the driving section
     # (Model1 given the speed, then DAgger) on seed 0. The attention drivers' driving
     # section costs about 8 more minutes (Model2 runs RoadSal on every closed-loop frame) and
