@@ -51,7 +51,8 @@ def bars_with_ci(
         ref = [reference.get(n, np.nan) for n in names]
         ax.scatter(x, ref, marker="D", color="black", zorder=3, label="paper (Deepdrive)")
         ax.legend(fontsize=8)
-    ax.set_xticks(x, names)
+    # A bar is ~1.1 inches wide: "Model1 speed+DAgger" on one line runs into its neighbours.
+    ax.set_xticks(x, [n.replace(" ", "\n", 1) for n in names])
     ax.set_ylabel(ylabel)
     ax.set_title(title, fontsize=10)
     ax.grid(axis="y", alpha=0.3)
