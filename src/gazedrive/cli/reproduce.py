@@ -60,15 +60,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _models(text: str) -> tuple[str, ...]:
-    from gazedrive.reproduce.scales import DRIVING_MODELS
+    from gazedrive.reproduce.scales import driving_models
 
-    models = tuple(m.strip() for m in text.split(",") if m.strip())
-    unknown = [m for m in models if m not in DRIVING_MODELS]
-    if unknown or not models:
-        raise argparse.ArgumentTypeError(
-            f"expected some of {', '.join(DRIVING_MODELS)} separated by commas, got {text!r}"
-        )
-    return tuple(dict.fromkeys(models))  # in the given order, each once
+    try:
+        return driving_models([m.strip() for m in text.split(",") if m.strip()])
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"{exc} (comma-separated)") from None
 
 
 def run(args: argparse.Namespace) -> int:

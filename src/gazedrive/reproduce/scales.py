@@ -19,6 +19,17 @@ from gazedrive.config import StageConfig
 DRIVING_MODELS = ("model1", "model2", "model3")  # the Table 1 drivers a driving section takes
 
 
+def driving_models(models: tuple[str, ...] | list[str]) -> tuple[str, ...]:
+    """``models`` as a driving section's tuple (each once, in order), or a ValueError."""
+    models = tuple(dict.fromkeys(models))
+    if not models or any(m not in DRIVING_MODELS for m in models):
+        raise ValueError(
+            f"driving models must be some of {', '.join(DRIVING_MODELS)}, got "
+            f"{', '.join(models) or 'none'}"
+        )
+    return models
+
+
 @dataclass(frozen=True)
 class Scale(StageConfig):
     name: str
@@ -54,13 +65,7 @@ class Scale(StageConfig):
             raise ValueError("a reproduction needs ≥ 5 episodes (one is the test track)")
         if self.seeds < 1:
             raise ValueError("seeds must be ≥ 1")
-        object.__setattr__(self, "driving_models", tuple(self.driving_models))
-        unknown = [m for m in self.driving_models if m not in DRIVING_MODELS]
-        if unknown or not self.driving_models:
-            raise ValueError(
-                f"driving_models must be some of {', '.join(DRIVING_MODELS)}, got "
-                f"{', '.join(self.driving_models) or 'none'}"
-            )
+        object.__setattr__(self, "driving_models", driving_models(self.driving_models))
         if not 0 <= self.driving_seeds <= self.seeds:
             raise ValueError("driving_seeds must be between 0 and seeds")
         if self.salfcn_seeds is not None and not 0 <= self.salfcn_seeds <= self.seeds:
