@@ -51,3 +51,9 @@ def test_a_map_stopped_early_drops_its_pool(fresh_pools):
     next(results)
     results.close()  # the caller stopped reading: the rest must not run on
     assert not parallel._POOLS
+
+
+def test_a_pool_has_no_more_workers_than_jobs(fresh_pools):
+    # Many cores, few jobs (a 3-episode collect on 16 cores): 3 processes start, not 16.
+    assert len(set(Executor(16).map(_pid, range(3)))) <= 3
+    assert [key[0] for key in parallel._POOLS] == [3]

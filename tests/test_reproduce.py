@@ -67,9 +67,10 @@ def test_reproduce_test_scale_runs_every_stage_and_resumes(tmp_path, capsys):
     # Table 1's numbers in the report are the computed ones.
     m1 = results["offline"]["table"]["Model1"]["ci"]["mean"]["mean"]
     assert f"{m1:.5f}" in report
-    # A second run finds every stage complete and redoes nothing.
+    # A second run finds every stage complete and redoes nothing, also with another number
+    # of simulator workers (a speed setting, in no stage's hash).
     capsys.readouterr()
-    assert main(["reproduce", "--scale", "test", "--out", str(out)]) == 0
+    assert main(["reproduce", "--scale", "test", "--out", str(out), "--workers", "1"]) == 0
     err = capsys.readouterr().err
     assert err.count("skipped (complete") == 15 and "running" not in err
     timings = json.loads((out / "timings.json").read_text())

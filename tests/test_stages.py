@@ -70,3 +70,24 @@ def test_an_earlier_attempt_with_other_settings_does_not_count(tmp_path: Path):
     (tmp_path / "stages" / "s.partial.json").write_text(json.dumps(stale))
     timings = run_stages([Stage("s", lambda: None, {"n": 1})], tmp_path, stream=io.StringIO())
     assert timings["s"]["seconds"] < 10 and timings["s"]["attempts"] == 1
+
+
+def test_the_worker_count_is_in_no_stage_hash_but_the_scale_is(tmp_path):
+    import dataclasses
+
+    from gazedrive.machine import usable_cores
+    from gazedrive.reproduce.pipeline import build_stages
+    from gazedrive.reproduce.scales import SCALES
+
+    scale = SCALES["default"]
+    assert 1 <= scale.workers == usable_cores() <= (os.cpu_count() or 1)
+
+    def settings(s):
+        return [(stage.name, stage.settings) for stage in build_stages(s, tmp_path)]
+
+    one, many = (dataclasses.replace(scale, workers=n) for n in (1, 7))
+    assert settings(one) == settings(many)
+    assert all("workers" not in stage_settings for _, stage_settings in settings(one))
+    # A setting that changes outputs does reach every stage's hash.
+    fewer = dataclasses.replace(scale, episodes=scale.episodes + 5)
+    assert all(a != b for (_, a), (_, b) in zip(settings(one), settings(fewer), strict=True))

@@ -50,6 +50,15 @@ def native_bf16() -> bool:
     return features["avx512_bf16"] or features["amx_bf16"]
 
 
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity, which a container or ``taskset``
+    narrows), not all the machine has: the default number of simulator workers."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # no affinity on this OS
+        return max(1, os.cpu_count() or 1)
+
+
 def describe() -> str:
     """One line for reports and benchmarks: CPU model, its relevant flags, core count."""
     present = [f for f, on in cpu_features().items() if on]

@@ -121,14 +121,16 @@ class Executor:
             for job in jobs:
                 yield fn(job)
             return
-        pool = _pool(self.workers, self.initializer)
+        # No more processes than jobs: 16 cores and 3 episodes start 3 workers, not 16.
+        size = min(self.workers, len(jobs))
+        pool = _pool(size, self.initializer)
         finished = False
         try:
             yield from pool.imap(fn, jobs)
             finished = True
         finally:
             if not finished:  # an error, Ctrl-C or a caller that stopped early: jobs still
-                _drop_pool(self.workers, self.initializer)  # queued must not run on
+                _drop_pool(size, self.initializer)  # queued must not run on
 
     def _map_ray(self, fn: Callable[[Any], Any], jobs: list) -> Iterator[Any]:
         ray = require_ray()

@@ -12,6 +12,7 @@ from gazedrive.cli.common import (
     verb_parser,
 )
 from gazedrive.cli.options import add_config_options, config_from_args
+from gazedrive.machine import usable_cores
 from gazedrive.sim.collect import CollectConfig, collect
 
 EPILOG = """\
@@ -41,9 +42,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--workers",
         type=positive_int,
-        default=1,
         metavar="N",
-        help="parallel processes (default: 1)",
+        help="parallel processes; the episodes do not depend on it (default: the cores this "
+        "process may use)",
     )
     add_ray(p)
     add_resume_overwrite(
@@ -58,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
     index = collect(
         config,
         args.out,
-        args.workers,
+        args.workers or usable_cores(),
         args.resume,
         args.overwrite,
         not args.no_progress,

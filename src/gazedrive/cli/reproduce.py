@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from gazedrive.cli.common import add_ray
+from gazedrive.cli.common import add_ray, positive_int
 
 EPILOG = """\
 stages: collect → gaze synth → sync → salmaps → per seed: train roadsal, model1 (Net2),
@@ -25,6 +25,7 @@ scales:
 examples:
   gazedrive reproduce --scale quick --out runs/quick
   gazedrive reproduce --out runs/repro            # default scale
+  gazedrive reproduce --out runs/repro --workers 8  # 8 simulator processes, same results
   gazedrive reproduce --out runs/repro --driving-models model1,model2,model3
       # the same run with the attention drivers' driving section too (~8 minutes more);
       # a finished run keeps its stages and adds only the new drivers' and those after
@@ -55,6 +56,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         "with DAgger: some of model1, model2, model3 (default: the scale's; model1 at "
         "quick and default, all three at paper)",
     )
+    p.add_argument(
+        "--workers",
+        type=positive_int,
+        metavar="N",
+        help="simulator processes for collect, DAgger's drives and the closed loop; a speed "
+        "setting only (the same results with any count, and a run resumed with another "
+        "count redoes nothing). Default: the cores this process may use",
+    )
     add_ray(p)
     p.set_defaults(func=run)
 
@@ -79,6 +88,8 @@ def run(args: argparse.Namespace) -> int:
         scale = dataclasses.replace(scale, camera=args.camera)
     if args.driving_models:
         scale = dataclasses.replace(scale, driving_models=args.driving_models)
+    if args.workers:
+        scale = dataclasses.replace(scale, workers=args.workers)
     timings = reproduce(scale, args.out, ray=args.ray)
     total = sum(t["seconds"] for t in timings.values())
     print(

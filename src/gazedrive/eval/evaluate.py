@@ -30,6 +30,7 @@ from gazedrive.eval.offline import ACTIONS, evaluate_run
 from gazedrive.eval.perfect_gaze import policy_for
 from gazedrive.eval.stats import bootstrap_ci, paired_difference
 from gazedrive.io import atomic_path, write_json
+from gazedrive.machine import usable_cores
 from gazedrive.models.backend import BackendPolicy, check_exact_backend
 from gazedrive.models.pipeline import Pipeline, RunPolicy
 from gazedrive.parallel import require_ray
@@ -65,7 +66,12 @@ class EvaluateConfig(StageConfig):
         },
     )
     workers: int = field(
-        default=2, metadata={"help": "parallel closed-loop processes", "positive": True}
+        default_factory=usable_cores,
+        metadata={
+            "help": "parallel closed-loop processes (the drives do not depend on it)",
+            "positive": True,
+            "default_text": "the cores this process may use",
+        },
     )
     backend: str = field(
         default="torch",

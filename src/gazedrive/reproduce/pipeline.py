@@ -166,10 +166,11 @@ def build_stages(scale: Scale, out: Path, ray: str | None = None) -> list[Stage]
     rollouts, closed loop) on a Ray cluster. It is no setting of a stage: the outputs are
     the same, so a rerun with or without it resumes the same stages."""
     data = out / "data"
-    # What a stage's marker hashes: the scale, less the driving models for every stage but
-    # evaluate → report, so adding a model (--driving-models) runs only its own stages and
-    # the ones after, never the paper's training again.
-    every = scale.to_dict()
+    # What a stage's marker hashes: the scale less the workers (a speed setting: the same
+    # outputs with any count), and less the driving models for every stage but evaluate →
+    # report, so adding a model (--driving-models) runs only its own stages and the ones
+    # after, never the paper's training again.
+    every = {k: v for k, v in scale.to_dict().items() if k != "workers"}
     base = {k: v for k, v in every.items() if k != "driving_models"}
     stages = [
         Stage("collect", lambda: _collect(scale, data, ray), base),

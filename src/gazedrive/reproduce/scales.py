@@ -12,9 +12,10 @@ which the report calls a difference; `paper` took 1 h 26 min on 2 CPU cores (BEN
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from gazedrive.config import StageConfig
+from gazedrive.machine import usable_cores
 
 DRIVING_MODELS = ("model1", "model2", "model3")  # the Table 1 drivers a driving section takes
 
@@ -45,7 +46,10 @@ class Scale(StageConfig):
     closed_loop_tracks: int
     closed_loop_steps: int
     camera: str = "hood"  # the paper's front-facing view; --camera top for CarRacing's own
-    workers: int = 2
+    # Simulator processes (collect, DAgger's drives, the closed loop): a speed setting only,
+    # hashed into no stage (the drives and episodes do not depend on it), so a run resumed
+    # with another count redoes nothing. Default: the cores this process may use.
+    workers: int = field(default_factory=usable_cores)
     # SalFCN (beyond the paper: the saliency model that beats the mean map) for the first
     # this many seeds; its saliency scores need no interval, and the fusion study falls back
     # on seed 0's. None: every seed.
@@ -65,6 +69,8 @@ class Scale(StageConfig):
             raise ValueError("a reproduction needs ≥ 5 episodes (one is the test track)")
         if self.seeds < 1:
             raise ValueError("seeds must be ≥ 1")
+        if self.workers < 1:
+            raise ValueError("workers must be ≥ 1")
         object.__setattr__(self, "driving_models", driving_models(self.driving_models))
         if not 0 <= self.driving_seeds <= self.seeds:
             raise ValueError("driving_seeds must be between 0 and seeds")
