@@ -16,6 +16,7 @@ from gazedrive.data.frames import history_index
 from gazedrive.eval.closed_loop import held_out_seeds
 from gazedrive.io import read_json, write_json
 from gazedrive.models import backend as B
+from gazedrive.models.backend_frames import SAMPLES
 from gazedrive.models.io import WEIGHTS_FILE, load_extra, load_model, save_model
 from gazedrive.models.pipeline import Pipeline, RunPolicy
 from gazedrive.sim.lockstep import GROUP_SIZE, DriveSpec, run_groups
@@ -124,7 +125,7 @@ def test_every_backend_within_its_tolerance_of_torch_fp32(model1, tiny_dataset, 
         np.testing.assert_allclose(act(frames[0]), got[0], rtol=0, atol=1e-6)
     choice = B.choose_backend(run, **QUICK)
     assert choice.max_diff["onnx"] <= B.EVAL_TOLERANCE
-    assert choice.frames.startswith(f"{B.SAMPLES} frames of")  # real frames, not random
+    assert choice.frames.startswith(f"{SAMPLES} frames of")  # real frames, not random
 
 
 @pytest.mark.parametrize("which", ["speed_run", "history_run"])
