@@ -124,9 +124,12 @@ def test_reproduce_test_scale_runs_every_stage_and_resumes(tmp_path, capsys):
     assert sky[2] > sky[0] + 40  # blue above the horizon: a hood frame, not top-down grass
 
     # The driving section's driver was given the speed: drive --model says so and shows it.
+    # --video-every 5: every fifth of the 20 steps, at 10 fps (real time).
     run = out / "runs" / "seed_0" / "model1_dagger"
-    assert main(["drive", "--model", str(run), "--max-steps", "20", "--video", str(gif)]) == 0
+    argv = ["drive", "--model", str(run), "--max-steps", "20", "--video", str(gif)]
+    assert main([*argv, "--video-every", "5"]) == 0
     assert "speed given to the driver: mean" in capsys.readouterr().out
     with Image.open(gif) as image:
+        assert image.n_frames == 4 and image.info["duration"] == 100
         shown = np.asarray(image.convert("RGB"))
     assert shown.shape == (96 * 3 + 18, (96 * 2 + 2) * 3, 3)  # + the speed strip below

@@ -30,7 +30,7 @@ Then: gazedrive sync runs/me && gazedrive salmaps runs/me
 watches a trained driver (Model1/2/3 run folder) drive a held-out track (default seed
 900000) in closed loop and writes a video: the frame beside its attention map overlay (and
 the speed it is given, for a driver given the speed), every second step at 25 fps: real
-time. The suffix picks the format: .mp4 is H.264 (imageio-ffmpeg's bundled ffmpeg), .gif an
+time (--video-every N: every N-th step at 50/N fps). The suffix picks the format: .mp4 is H.264 (imageio-ffmpeg's bundled ffmpeg), .gif an
 animated GIF (also written, beside the asked-for name, when no ffmpeg is found).
 """
 
@@ -56,6 +56,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="FILE",
         help="--model: write the drive with its attention overlay, as MP4 (H.264) if FILE "
         "ends in .mp4, as GIF if in .gif",
+    )
+    p.add_argument(
+        "--video-every",
+        type=positive_int,
+        default=2,
+        metavar="N",
+        help="--model: every N-th step in the video, played at 50/N fps: real time "
+        "(default 2; 8 keeps a whole lap's GIF small)",
     )
     p.add_argument("--seed", type=int, help="track seed (default 0; --model: 900000, held out)")
     p.add_argument("--episode", type=whole_in(0), help="episode index (default: the next free one)")
@@ -95,6 +103,8 @@ def run(args: argparse.Namespace) -> int:
         raise GazedriveError(f"--seed must be a track seed in [0, 2**31), got {args.seed}")
     if args.human:
         return run_human(args)
+    if args.video_every != 2 and not args.video:
+        raise GazedriveError("--video-every needs --video FILE")
     for name in ("frame_size", "scale"):
         if getattr(args, name) is not None:
             flag = "--" + name.replace("_", "-")
@@ -116,7 +126,13 @@ def run_model(args: argparse.Namespace) -> int:
     else:
         print(f"backend: {backend} (asked for)")
     r, speed = watch(
-        args.model, seed, args.max_steps, args.video, camera=args.camera, backend=backend
+        args.model,
+        seed,
+        args.max_steps,
+        args.video,
+        every=args.video_every,
+        camera=args.camera,
+        backend=backend,
     )
     print(
         f"track {seed}: reward {r.reward:.1f}, lap {r.lap_fraction:.0%} "

@@ -16,11 +16,15 @@ examples:
   gazedrive export runs/model2 --out model2.onnx
   python -c "import onnxruntime as ort, numpy as np; s = ort.InferenceSession('model2.onnx'); \\
              print(s.run(None, {'frames': np.zeros((1, 96, 96, 3), np.uint8)})[0])"
+  gazedrive export runs/repro/runs/seed_0/model1_dagger --out m1s.onnx   # + input 'speed'
 
-The graph takes uint8 frames (N, 96, 96, 3) exactly as the simulator renders them (HUD
-included) and returns actions (N, 3): steer, gas, brake, clipped to the action space. It
-contains the HUD mask, the attention model (RoadSal or Net1, for Model2 / Model3), the
-multiplication and the driver. After writing, the export runs ONNX Runtime on real-looking
+The graph takes uint8 frames (N, H, W, 3) exactly as the simulator renders them (HUD
+included; (N, K, H, W, 3) for a driver with a frame history of K), and also float32
+'speed' (N,) in world units/s for a driver given the speed, float32 'gaze_maps'
+(N, 96, 96) in [0, 1] for a perfect-gaze driver; it returns actions (N, 3): steer, gas,
+brake, clipped to the action space. It contains the HUD mask, the attention model (RoadSal,
+Net1 or SalFCN, for Model2 / Model3 and the fusion variants), the map's fusion and the
+driver. After writing, the export runs ONNX Runtime on real-looking
 random frames and checks it matches PyTorch within --tolerance.
 """
 

@@ -50,9 +50,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = verb_parser(
         sub,
         "train",
-        help="train RoadSal, a driver (Model1/2/3) or AutoTaskSal's Net1",
-        description="Fit RoadSal (section 2.3), a driver (Model1/2/3, section 4) or AutoTaskSal's "
-        "Net1 (section 3) into a run folder.",
+        help="train RoadSal, a driver (Model1/2/3), AutoTaskSal's Net1 or SalFCN",
+        description="Fit RoadSal (section 2.3), a driver (Model1/2/3, section 4), AutoTaskSal's "
+        "Net1 (section 3) or SalFCN (beyond the paper) into a run folder.",
         epilog=EPILOG,
     )
     tasks = p.add_subparsers(dest="task", metavar="TASK", required=True)

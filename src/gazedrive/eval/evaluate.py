@@ -61,7 +61,7 @@ class EvaluateConfig(StageConfig):
         default=20,
         metadata={
             "help": "held-out tracks for the driving section's drivers (speed + DAgger) and "
-            "the oracle; the paper's drivers drive the first closed-loop-tracks of them",
+            "the oracle; the paper's drivers drive the first --tracks of them",
             "positive": True,
         },
     )

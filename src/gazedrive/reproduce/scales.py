@@ -7,7 +7,8 @@ Its epochs are chosen for the data size, not copied from anywhere: with Keras de
 iteration, RoadSal's learning rate is down to a fifth after 10 epochs of ~80 batches, and 30
 epochs would add about half again the total step size for three times the time; the drivers
 get 5 epochs of ~400 batches (8× the default scale's iterations). 3 seeds are the fewest for
-which the report calls a difference; `paper` took 1 h 26 min on 2 CPU cores (BENCHMARKS.md).
+which the report calls a difference; `paper` took 1 h 26 min on 2 CPU cores (BENCHMARKS.md)
+before SalFCN and the driving section joined it (several hours with them).
 """
 
 from __future__ import annotations
