@@ -145,3 +145,33 @@ def test_salmaps_figure_must_be_a_png_file_that_can_be_written(tmp_path, figure,
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], result.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a-file"]  # nothing written
+
+
+def test_a_closed_pipe_ends_a_verb_quietly(tiny_dataset):
+    # `gazedrive info DS | head -1`: the reader is gone before the writer writes (a pipe whose
+    # read end is closed), which is a BrokenPipeError in Python: no traceback, exit 141.
+    read, write = os.pipe()
+    os.close(read)
+    try:
+        done = subprocess.run(
+            [sys.executable, "-m", "gazedrive.cli", "info", str(tiny_dataset.root)],
+            stdout=write,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=120,
+        )
+    finally:
+        os.close(write)
+    assert done.returncode == 141, done.stderr[-2000:]
+    assert "Traceback" not in done.stderr and "Exception ignored" not in done.stderr
+
+
+def test_an_unknown_option_is_reported_with_the_verbs_usage(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["collect", "--out", "x", "--bogus", "1"])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert "usage: gazedrive collect" in err and "unrecognized arguments: --bogus 1" in err
+    with pytest.raises(SystemExit):
+        main(["train", "driver", "--out", "x", "--bogus"])
+    assert "gazedrive train driver: error: unrecognized arguments: --bogus" in capsys.readouterr().err

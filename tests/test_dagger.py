@@ -17,6 +17,7 @@ import pytest
 from fixtures.training import REPO
 from gazedrive import constants as K
 from gazedrive.data.reader import DatasetReader
+from gazedrive.errors import GazedriveError
 from gazedrive.models.export import export_onnx
 from gazedrive.models.pipeline import Pipeline
 from gazedrive.sim.env import CarRacingSimulator
@@ -97,6 +98,18 @@ def test_a_dagger_round_appends_oracle_labelled_episodes_that_training_reads(
     assert config["select"] == "last"  # a round keeps the driver trained on its data
     assert Pipeline.from_run(out).takes_speed  # OUT is the last round's driver run
     assert state["rounds"][1]["curve"]["tracks"] == 1
+    # A finished run resumed with another worker count (a speed setting) redoes nothing; a
+    # changed setting is refused by name; a folder that is not a DAgger run is never written.
+    saved = json.loads((out / "dagger.json").read_text())
+    again = dagger(speed_driver, out, DaggerConfig(**TINY, curve_tracks=1, workers=2), False)
+    assert again == saved and len(dagger_episodes(DatasetReader(out / "data"))) == 2
+    longer = DaggerConfig(**{**TINY, "max_steps": 50}, curve_tracks=1, workers=1)
+    with pytest.raises(GazedriveError, match=r"max_steps 40 \(now 50\); use the original"):
+        dagger(speed_driver, out, longer, False)
+    before = sorted(p.name for p in speed_driver.parent.iterdir())
+    with pytest.raises(GazedriveError, match="is not a DAgger run"):
+        dagger(speed_driver, speed_driver.parent, DaggerConfig(**TINY, workers=1), False)
+    assert sorted(p.name for p in speed_driver.parent.iterdir()) == before
 
 
 def test_dagger_killed_mid_round_keeps_every_completed_round(speed_driver, tmp_path):
@@ -123,3 +136,15 @@ def test_dagger_killed_mid_round_keeps_every_completed_round(speed_driver, tmp_p
     assert final["rounds"][:2] == killed["rounds"]
     assert [r["round"] for r in final["rounds"]] == [0, 1, 2]
     assert len(dagger_episodes(DatasetReader(out / "data"))) == 2
+
+
+def test_dagger_refuses_a_base_run_whose_dataset_is_not_there(speed_driver, tmp_path):
+    import shutil
+
+    base = tmp_path / "moved"
+    shutil.copytree(speed_driver, base)
+    config = json.loads((base / "config.json").read_text())
+    (base / "config.json").write_text(json.dumps({**config, "data": "runs/old/data"}))
+    with pytest.raises(GazedriveError, match=r"field 'data' is 'runs/old/data'"):
+        dagger(base, tmp_path / "out", DaggerConfig(**TINY, workers=1), False)
+    assert not (tmp_path / "out").exists()  # nothing half-made

@@ -159,3 +159,24 @@ def test_salmaps_folder_choice_and_errors(tiny_dataset, tmp_path_factory):
         for p in other.iterdir():
             p.unlink()
         other.rmdir()
+
+
+def test_folder_options_are_saved_absolute_and_old_relative_ones_still_resume(
+    tmp_path, monkeypatch
+):
+    from gazedrive.train.config import resolve_config
+    from gazedrive.train.loop import check_resume_config
+
+    monkeypatch.chdir(tmp_path)
+    config = resolve_config(
+        "driver", "runs/repro/data", input="roadsal", roadsal="runs/repro/runs/seed_0/roadsal"
+    )
+    assert config.data == str(tmp_path / "runs" / "repro" / "data")
+    assert config.roadsal == str(tmp_path / "runs" / "repro" / "runs" / "seed_0" / "roadsal")
+    assert config.net1 is None and config.salmaps is None  # unset, and a hash: left alone
+    # A run saved with the relative names, resumed from the folder it was trained from.
+    saved = {**config.to_dict(), "data": "runs/repro/data"}
+    saved["roadsal"] = "runs/repro/runs/seed_0/roadsal"
+    check_resume_config(tmp_path / "run", saved, config)
+    with pytest.raises(GazedriveError, match="data"):
+        check_resume_config(tmp_path / "run", {**saved, "data": "elsewhere/data"}, config)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from dataclasses import dataclass
 from typing import Any
 
@@ -122,8 +123,22 @@ class TrainConfig(TrainOptions):
                 raise ValueError(message)
 
 
+# The options that name a folder: saved absolute, so a run's config.json (and a resume, a
+# DAgger run or an evaluation built on it) means the same folders from any working directory.
+PATH_OPTIONS = ("data", "roadsal", "net1", "net2", "salfcn", "init")
+
+
+def absolute_paths(values: dict[str, Any]) -> dict[str, Any]:
+    """``values`` with each folder option (:data:`PATH_OPTIONS`) made absolute."""
+    return {
+        k: os.path.abspath(v) if k in PATH_OPTIONS and isinstance(v, str) and v else v
+        for k, v in values.items()
+    }
+
+
 def resolve_config(task: str, data: str, **options: Any) -> TrainConfig:
-    """Fill options left as None with the task's defaults; resolve precision and threads."""
+    """Fill options left as None with the task's defaults; resolve precision and threads;
+    make the folder options absolute."""
     if task not in TASK_DEFAULTS:
         raise ValueError(f"task must be one of {', '.join(TASKS)}, got {task!r}")
     given = {k: v for k, v in options.items() if v is not None}
@@ -131,7 +146,7 @@ def resolve_config(task: str, data: str, **options: Any) -> TrainConfig:
     unknown = sorted(set(given) - names)
     if unknown:
         raise ValueError(f"unknown training option(s): {', '.join(unknown)}")
-    values = {**TASK_DEFAULTS[task], **given, "task": task, "data": str(data)}
+    values = absolute_paths({**TASK_DEFAULTS[task], **given, "task": task, "data": str(data)})
     device = "cuda" if torch.cuda.is_available() else "cpu"
     values["precision"] = resolve_precision(task, values.get("precision", "auto"), device)
     values["threads"] = int(values.get("threads") or torch.get_num_threads())

@@ -170,10 +170,20 @@ def dagger(
     base = RunInfo.read(base_run)
     if base.task != "driver" or not (base_run / WEIGHTS_FILE).is_file():
         raise GazedriveError(f"{base_run}: not a trained driver run (config task 'driver')")
+    if not (Path(base.data) / K.META_DIR).is_dir():  # before anything is written to out
+        raise GazedriveError(
+            f"{base_run / CONFIG_FILE}: field 'data' is {base.data!r}, not a dataset folder from "
+            f"here (a run saved before folders were stored absolute names it relative to the "
+            "folder it was trained from: run dagger from there)"
+        )
     state_path = out / "dagger.json"
     state = read_json(state_path, "DAgger progress") if state_path.is_file() else None
-    if state is not None and state["config"] != config.to_dict():
-        raise GazedriveError(f"{state_path}: cannot resume with different DAgger settings")
+    if state is None and out.is_dir() and any(out.iterdir()):
+        raise GazedriveError(
+            f"{out}: exists and is not a DAgger run (no dagger.json); choose another --out"
+        )
+    if state is not None:
+        _check_resume(state_path, state["config"], config)
     if state is None:
         state = _start(base_run, out, base, config, progress, ray)
         write_json(state_path, state)
@@ -182,6 +192,23 @@ def dagger(
         write_json(state_path, state)  # the round's commit point
     _copy_run(out / "rounds" / f"round_{config.rounds:02d}", out)
     return state
+
+
+# Speed settings: a resume may change them (the drives do not depend on them).
+RESUME_FREE = ("workers",)
+
+
+def _check_resume(path: Path, saved: dict, config: DaggerConfig) -> None:
+    now = config.to_dict()
+    changed = sorted(
+        k for k in {*saved, *now} if k not in RESUME_FREE and saved.get(k) != now.get(k)
+    )
+    if changed:
+        was = ", ".join(f"{k} {saved.get(k)!r} (now {now.get(k)!r})" for k in changed)
+        raise GazedriveError(
+            f"{path}: cannot resume with different DAgger settings: {was}; use the original "
+            "ones or another --out"
+        )
 
 
 def _start(
@@ -197,7 +224,7 @@ def _start(
     link_dataset(Path(base.data), out / "data")
     _copy_run(base_run, out / "rounds" / "round_00")
     curve = _curve(out / "rounds" / "round_00", base, config, progress, ray)
-    state = {"config": config.to_dict(), "base_run": str(base_run), "rounds": []}
+    state = {"config": config.to_dict(), "base_run": str(base_run.absolute()), "rounds": []}
     state["rounds"].append({"round": 0, "beta": 1.0, "episodes": [], "curve": curve})
     return state
 

@@ -36,7 +36,7 @@ from gazedrive.io import atomic_write, write_json
 from gazedrive.models.io import WEIGHTS_FILE, save_model
 from gazedrive.train import checkpoint as C
 from gazedrive.train import distributed
-from gazedrive.train.config import TrainConfig
+from gazedrive.train.config import TrainConfig, absolute_paths
 from gazedrive.train.distributed import DistContext
 from gazedrive.train.schedules import ComputeCopy, make_optimizer
 from gazedrive.train.tasks import Task, make_task
@@ -251,6 +251,7 @@ RESUMABLE_CHANGES = {"epochs"}
 
 def check_resume_config(run: Path, saved: dict[str, Any], config: TrainConfig) -> None:
     now = config.to_dict()
+    saved = absolute_paths(saved)  # a run saved before folders were stored absolute
     # A key the saved config lacks predates that option: the run used its default.
     changed = sorted(
         k for k in now if k not in RESUMABLE_CHANGES and k in saved and saved[k] != now[k]
