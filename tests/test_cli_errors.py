@@ -105,6 +105,10 @@ BOUNDARY_CASES = [
     (["view", "{ds}", "--episode", "-1"], "expected a whole number ≥ 0"),
     (["drive", "--model", "{ds}", "--episode", "-3"], "expected a whole number ≥ 0"),
     (["drive", "--human", "--out", "{tmp}/h", "--scale", "100000"], "at most 4096"),
+    # drive --model: what it would ignore or only refuse after timing backends, refused first
+    (["drive", "--model", "{ds}", "--out", "{tmp}/o"], "--out is for --human"),
+    (["drive", "--model", "{ds}", "--video", "{tmp}/v.avi"], "must be named .mp4 (H.264) or .gif"),
+    (["drive", "--model", "{ds}", "--video-every", "4"], "--video-every needs --video FILE"),
     (
         ["gaze", "import-ogama", "{ds}", "--episodes", "{ds}", "--frame-rect", "0,0,1e-308,96"],
         "in [1, 100000]",

@@ -56,7 +56,7 @@ def test_one_option_per_field_with_types_choices_and_defaults_in_the_help():
     assert "--sizes N [N ...]" in help_text and "--box X X" in help_text
     assert "--tags TAGS [TAGS ...]" in help_text and "--limit N" in help_text
     assert "how many (default: 3)" in help_text and "(default: a)" in help_text
-    assert flat("go fast (on by default; --no-fast turns it off)") in flat(help_text)
+    assert flat("--no-fast do not go fast (by default it does)") in flat(help_text)
     assert "say more\n" in help_text and "tags\n" in help_text  # no default shown for these
     assert "100 % sure" in help_text  # % in a help text is not a format directive
     args = parser.parse_args(

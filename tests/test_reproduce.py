@@ -95,11 +95,15 @@ def test_reproduce_test_scale_runs_every_stage_and_resumes(tmp_path, capsys):
     results = json.loads((out / "eval" / "results.json").read_text())
     assert "Model3 speed+DAgger" in results["closed_loop"]["drivers"]
     # The same closed loop on ONNX Runtime fp32: each run checked within 1e-5 of torch's
-    # actions, then its 40-step drives land on the same tiles as torch's.
-    scale = ["--tracks", "1", "--driving-tracks", "1", "--max-steps", "40"]
-    assert main(["evaluate", str(out), *scale, "--backend", "onnx"]) == 0
+    # actions, then its 40-step drives land on the same tiles as torch's. No sizes given:
+    # evaluate takes the reproduction's (reproduce.json: the test scale's 1 track, 40 steps).
+    capsys.readouterr()
+    assert main(["evaluate", str(out), "--backend", "onnx"]) == 0
+    assert "closed loop at the reproduction's scale: 1 tracks" in capsys.readouterr().out
     onnx = json.loads((out / "eval" / "results.json").read_text())
     assert onnx["config"]["backend"] == "onnx" and results["config"]["backend"] == "torch"
+    sizes = ("closed_loop_tracks", "driving_tracks", "closed_loop_steps")
+    assert [onnx["config"][k] for k in sizes] == [results["config"][k] for k in sizes] == [1, 1, 40]
     for name, entry in results["closed_loop"]["drivers"].items():
         for mine, theirs in zip(
             entry["per_seed"], onnx["closed_loop"]["drivers"][name]["per_seed"], strict=True

@@ -106,7 +106,7 @@ def test_view_default_path_subsampling_and_no_gaze(gaze_dataset, tmp_path):
         (["view", "{missing}"], "not a gazedrive dataset"),
         (["view", "{ds}", "--episode", "7"], "no episode 7; it has episodes 0, 1"),
         (["view", "{ds}", "--salmaps", "nohash"], "no salmaps folder matches 'nohash'"),
-        (["view", "{ds}", "--sync", "nohash"], "no synced gaze for episode 0"),
+        (["view", "{ds}", "--sync", "nohash"], "no sync folder matches 'nohash'; have "),
     ],
 )
 def test_view_errors_are_one_line(gaze_dataset, tmp_path, capsys, argv, message):

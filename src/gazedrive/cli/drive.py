@@ -38,8 +38,10 @@ animated GIF (also written, beside the asked-for name, when no ffmpeg is found).
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "drive",
-        help="drive CarRacing yourself; the mouse pointer is recorded as gaze",
-        description="Drive in a window and record a normal episode plus a gaze stream.",
+        help="drive CarRacing yourself (the mouse pointer recorded as gaze), or watch a "
+        "trained driver drive (--model)",
+        description="--human: drive in a window and record a normal episode plus a gaze "
+        "stream. --model RUN: watch a trained driver drive a held-out track, as a video.",
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -105,6 +107,12 @@ def run(args: argparse.Namespace) -> int:
         return run_human(args)
     if args.video_every != 2 and not args.video:
         raise GazedriveError("--video-every needs --video FILE")
+    if args.out:
+        raise GazedriveError("--out is for --human (a dataset); --model writes only --video FILE")
+    if args.video:
+        from gazedrive.data.video import video_format
+
+        video_format(args.video)  # a bad name fails now, not after timing the backends
     for name in ("frame_size", "scale"):
         if getattr(args, name) is not None:
             flag = "--" + name.replace("_", "-")

@@ -56,6 +56,8 @@ def _add_synth(verbs: argparse._SubParsersAction) -> None:
 
     s = verbs.add_parser(
         "synth",
+        epilog="examples:\n  gazedrive gaze synth runs/demo                 # every episode, seed 0\n  gazedrive gaze synth runs/demo --seed 3 --episodes 0,1 --overwrite\nThen: gazedrive sync DATASET\n",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
         help="model the gaze of a person watching each recorded drive",
         description="Synthetic driver gaze from the recorded pose and track: guiding fixations "
         "1-2 s ahead on the path (tangent point on bends), near-road glances, look-aheads, "
@@ -75,6 +77,8 @@ def _add_import_ogama(verbs: argparse._SubParsersAction) -> None:
     """``gaze import-ogama``: an OGAMA text export or project database."""
     o = verbs.add_parser(
         "import-ogama",
+        epilog="examples:\n  gazedrive gaze import-ogama session.txt --episodes runs/demo --frame-rect 576,156,768,768\n  gazedrive gaze import-ogama project.db --episodes runs/demo --frame-rect 576,156,768,768 \\\n      --subject P01 --marker-key start=F5 --marker-key end=F6 --map 1=0 --map 2=1\nThen: gazedrive sync DATASET\n",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
         help="import an OGAMA text export or project database",
         description="Import raw gaze recorded with OGAMA. One trial (subject + TrialSequence) "
         "becomes one episode's stream; its key presses are the sync markers.",
@@ -124,6 +128,8 @@ def _add_record_tobii(verbs: argparse._SubParsersAction) -> None:
     """``gaze record-tobii``: record a Tobii Pro tracker live."""
     t = verbs.add_parser(
         "record-tobii",
+        epilog="examples:\n  gazedrive gaze record-tobii runs/demo --episode 3   # watch episode 3 full screen\nThen: gazedrive sync DATASET\n",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
         help="record a Tobii Pro tracker while a recorded episode plays full screen",
         description="Play EPISODE full screen at the simulator's frame rate while recording gaze "
         "with the Tobii Pro SDK (pip install 'gazedrive[tobii]'; Python 3.10). Markers 'start' "

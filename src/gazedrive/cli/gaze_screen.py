@@ -12,6 +12,8 @@ def add_import_prolab(verbs: argparse._SubParsersAction) -> None:
     """``gaze import-prolab``: a Tobii Pro Lab TSV export."""
     pl = verbs.add_parser(
         "import-prolab",
+        epilog="examples:\n  gazedrive gaze import-prolab export.tsv --episodes runs/demo --participant P01 \\\n      --marker start=F5 --marker end=F6 --map Recording1=0\nThen: gazedrive sync DATASET\n",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
         help="import a Tobii Pro Lab data export (.tsv)",
         description="Import gaze exported by Tobii Pro Lab (Analyze > Data export, one .tsv). "
         "Needed columns: Recording timestamp, Gaze point X and Y [DACS px]; used when exported: "
@@ -48,6 +50,8 @@ def add_import_eyelink(verbs: argparse._SubParsersAction) -> None:
     """``gaze import-eyelink``: an EyeLink ASC file."""
     el = verbs.add_parser(
         "import-eyelink",
+        epilog="examples:\n  gazedrive gaze import-eyelink drive.asc --episodes runs/demo --marker start=SYNC_START\nThen: gazedrive sync DATASET\n",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
         help="import an SR Research EyeLink ASC file (edf2asc output)",
         description="Import gaze recorded with an EyeLink tracker, converted to text with "
         "edf2asc or EDF Converter (GAZE samples, the default). Each START ... END block "

@@ -5,11 +5,19 @@ from __future__ import annotations
 import argparse
 
 from gazedrive import constants as K
+from gazedrive.cli.common import verb_parser
 from gazedrive.data.reader import DatasetReader
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("info", help="summarise a dataset: episodes, frames, returns, laps, splits")
+    p = verb_parser(
+        sub,
+        "info",
+        help="summarise a dataset: episodes, frames, returns, laps, splits",
+        description="Summarise a dataset folder from its index (fast: no frame is read; "
+        "`gazedrive check` reads every file).",
+        epilog="examples:\n  gazedrive info runs/repro/data\n  gazedrive info runs/demo | head -3\n",
+    )
     p.add_argument("dataset", help="folder written by `gazedrive collect`")
     p.set_defaults(func=run)
 

@@ -231,8 +231,8 @@ def _unwrap(hint: Any, where: str) -> tuple[type, type | None, int | None]:
 def _help(spec: OptionSpec, meta: Mapping[str, Any], shown: Any) -> str:
     text = str(meta.get("help", "")).replace("%", "%%")
     if spec.kind is bool:
-        if shown:
-            text += f" (on by default; {spec.flag} turns it off)"
+        if shown:  # the flag is --no-x: say what it stops, then that it is on otherwise
+            return f"do not {text} (by default it does)".strip() if text else ""
         return text.strip()
     if "default_text" in meta:
         return f"{text} (default: {_show(meta['default_text'])})".strip()

@@ -40,7 +40,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--scale", choices=("test", "quick", "default", "paper"), default="default")
+    p.add_argument(
+        "--scale",
+        choices=("test", "quick", "default", "paper"),
+        default="default",
+        help="how big a reproduction: data, epochs, seeds, tracks (below; default: default)",
+    )
     p.add_argument("--out", default="runs/repro", help="output folder (default runs/repro)")
     p.add_argument(
         "--camera",

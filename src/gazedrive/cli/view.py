@@ -4,17 +4,23 @@ from __future__ import annotations
 
 import argparse
 
-from gazedrive.cli.common import positive_int, whole_in
+from gazedrive.cli.common import positive_int, verb_parser, whole_in
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
+    p = verb_parser(
+        sub,
         "view",
         help="write an HTML page that plays one episode with its gaze, saliency and actions",
         description="Write one self-contained HTML page (no network needed) for an episode: "
         "a frame scrubber and play button, the synced gaze point and the saliency map over "
         "the frames (each with a toggle), steering/throttle/brake and speed traces with a "
         "cursor, and the episode's metadata.",
+        epilog="""examples:
+  gazedrive view runs/repro/data --episode 4                # -> runs/repro/data/view/ep_000004.html
+  gazedrive view runs/repro/data --episode 4 --out ep4.html
+  gazedrive view runs/repro/data --episode 4 --video ep4.mp4   # the same as a video
+""",
     )
     p.add_argument("dataset", help="folder written by `gazedrive collect`")
     p.add_argument("--episode", type=whole_in(0), help="episode index (default: the first)")

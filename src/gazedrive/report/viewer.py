@@ -86,12 +86,14 @@ def _salmaps(reader: DatasetReader, episode: int, hash_: str | None, shape, leng
 def _sync_gaze(root: Path, episode: int, hash_: str | None, length: int, required: bool):
     """(x, y, hash) of the synced gaze per frame, or None when this episode has none (an
     error instead when the user named the sync folder)."""
-    from gazedrive.gaze.sync import latest_sync, load_sync
+    from gazedrive.gaze.sync import latest_sync, load_sync, sync_folder
 
     if not hash_:
         if not (root / K.SYNC_DIR).is_dir():
             return None
         hash_ = latest_sync(root)
+    elif required:  # the user's --sync: a hash or a unique prefix, as every stage reads it
+        hash_ = sync_folder(root, hash_).name
     path = root / K.SYNC_DIR / hash_ / f"{episode_name(episode)}.parquet"
     if not path.is_file() and not required:
         return None

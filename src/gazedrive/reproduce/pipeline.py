@@ -21,7 +21,7 @@ from pathlib import Path
 from gazedrive import constants as K
 from gazedrive.io import write_json
 from gazedrive.parallel import require_ray
-from gazedrive.reproduce.scales import Scale
+from gazedrive.reproduce.scales import Scale, evaluation_sizes
 from gazedrive.reproduce.stages import Stage, run_stages
 
 # The runs of one seed, in training order: (folder, task, options, upstream runs): the
@@ -136,16 +136,8 @@ def _driving_stages(
 def _evaluate(scale: Scale, out: Path, ray: str | None) -> None:
     from gazedrive.eval.evaluate import EvaluateConfig, evaluate_all
 
-    evaluate_all(
-        out,
-        EvaluateConfig(
-            closed_loop_tracks=scale.closed_loop_tracks,
-            driving_tracks=scale.driving_tracks,
-            closed_loop_steps=scale.closed_loop_steps,
-            workers=scale.workers,
-        ),
-        ray=ray,
-    )
+    sizes = evaluation_sizes(scale.to_dict())
+    evaluate_all(out, EvaluateConfig(**sizes, workers=scale.workers), ray=ray)
 
 
 def _video(scale: Scale, out: Path) -> None:

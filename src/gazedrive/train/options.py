@@ -160,7 +160,7 @@ class TrainOptions(StageConfig):
         },
     )
     channels_last: bool = field(
-        default=True, metadata={"help": "channels_last memory layout (on CPU faster than NCHW)"}
+        default=True, metadata={"help": "use the channels_last memory layout (on CPU faster than NCHW)"}
     )
     threads: int = field(
         default=0,
