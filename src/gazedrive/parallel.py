@@ -26,10 +26,12 @@ import contextlib
 import multiprocessing as mp
 import socket
 from collections.abc import Callable, Iterator, Sequence
+from dataclasses import field
 from pathlib import Path
 from typing import Any
 
 from gazedrive.errors import GazedriveError
+from gazedrive.machine import usable_cores
 
 INSTALL_HINT = "pip install 'gazedrive[ray]'"
 RAY_HELP = (
@@ -66,6 +68,20 @@ def shutdown_pools() -> None:
     """End every kept worker pool (at exit; callable any time, the next map starts anew)."""
     for workers, initializer in list(_POOLS):
         _drop_pool(workers, initializer)
+
+
+def workers_field(help_text: str) -> Any:
+    """A config field for a count of simulator processes: positive, and by default the cores
+    this process may use (resolved when the config is made, so a saved config holds the
+    number that ran)."""
+    return field(
+        default_factory=usable_cores,
+        metadata={
+            "help": help_text,
+            "positive": True,
+            "default_text": "the cores this process may use",
+        },
+    )
 
 
 def require_ray() -> Any:

@@ -30,10 +30,9 @@ from gazedrive.eval.offline import ACTIONS, evaluate_run
 from gazedrive.eval.perfect_gaze import policy_for
 from gazedrive.eval.stats import bootstrap_ci, paired_difference
 from gazedrive.io import atomic_path, write_json
-from gazedrive.machine import usable_cores
 from gazedrive.models.backend import BackendPolicy, check_exact_backend
 from gazedrive.models.pipeline import Pipeline, RunPolicy
-from gazedrive.parallel import require_ray
+from gazedrive.parallel import require_ray, workers_field
 from gazedrive.sim.drive import DriveSpec
 from gazedrive.sim.lockstep import Job, run_jobs
 
@@ -65,14 +64,7 @@ class EvaluateConfig(StageConfig):
             "positive": True,
         },
     )
-    workers: int = field(
-        default_factory=usable_cores,
-        metadata={
-            "help": "parallel closed-loop processes (the drives do not depend on it)",
-            "positive": True,
-            "default_text": "the cores this process may use",
-        },
-    )
+    workers: int = workers_field("parallel closed-loop processes (the drives do not depend on it)")
     backend: str = field(
         default="torch",
         metadata={

@@ -34,8 +34,8 @@ from gazedrive.eval.offline import evaluate_run
 from gazedrive.eval.perfect_gaze import policy_for
 from gazedrive.eval.stats import paired_difference, t_interval
 from gazedrive.io import read_json, write_json
-from gazedrive.machine import usable_cores
 from gazedrive.models.attention import FUSIONS, TRAINING_ONLY_FUSIONS
+from gazedrive.parallel import workers_field
 from gazedrive.report.study_table import study_markdown
 
 BASELINE = "Model1"
@@ -102,14 +102,7 @@ class FusionStudyConfig(StageConfig):
     max_steps: int = field(
         default=1000, metadata={"help": "step limit per closed-loop drive", "positive": True}
     )
-    workers: int = field(
-        default_factory=usable_cores,
-        metadata={
-            "help": "closed-loop processes (the drives do not depend on it)",
-            "positive": True,
-            "default_text": "the cores this process may use",
-        },
-    )
+    workers: int = workers_field("closed-loop processes (the drives do not depend on it)")
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "fusions", tuple(self.fusions))

@@ -48,11 +48,10 @@ from gazedrive.data.reader import DatasetReader
 from gazedrive.data.writer import rebuild_index
 from gazedrive.errors import GazedriveError
 from gazedrive.io import read_json, write_json
-from gazedrive.machine import usable_cores
 from gazedrive.models.io import ATTENTION_FILE, WEIGHTS_FILE
 from gazedrive.models.pipeline import RunPolicy
 from gazedrive.models.run_info import CONFIG_FILE, RunInfo
-from gazedrive.parallel import require_ray
+from gazedrive.parallel import require_ray, workers_field
 from gazedrive.sim.env import ROAD_HALF_WIDTH
 from gazedrive.sim.lockstep import DriveSpec, run_groups, summarise
 
@@ -87,13 +86,7 @@ class DaggerConfig(StageConfig):
         default=2,
         metadata={"help": "validation tracks (800000+) each round's driver drives alone (0: none)"},
     )
-    workers: int = field(
-        default_factory=usable_cores,
-        metadata={
-            "help": "simulator processes (the drives do not depend on it)",
-            "default_text": "the cores this process may use",
-        },
-    )
+    workers: int = workers_field("simulator processes (the drives do not depend on it)")
     seed: int = field(
         default=0,
         metadata={"help": "which DAgger tracks: 500000 + seed·10000 + round·100 + drive (0..39)"},
