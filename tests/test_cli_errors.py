@@ -93,12 +93,12 @@ BOUNDARY_CASES = [
         ["train", "driver", "--data", "{ds}", "--out", "{tmp}/r", "--speed-loss-weight", "1e30"],
         "[0, 1000]",
     ),
-    (["sync", "{ds}", "--max-drift-ppm", "1e308"], "max_drift_ppm must be in (0, 1e+06]"),
-    (["sync", "{ds}", "--outlier-radius", "1e308"], "outlier_radius_frac must be a fraction"),
-    (["salmaps", "{ds}", "--sigma", "1e308"], "sigma_frac must be a fraction of the frame width"),
+    (["sync", "{ds}", "--max-drift-ppm", "1e308"], "--max-drift-ppm must be in (0, 1e+06]"),
+    (["sync", "{ds}", "--outlier-radius", "1e308"], "--outlier-radius must be a fraction"),
+    (["salmaps", "{ds}", "--sigma", "1e308"], "--sigma must be a fraction of the frame width"),
     (
         ["dagger", "{ds}", "--out", "{tmp}/d", "--stop-off-road", "1e308"],
-        "stop_off_road must be in",
+        "--stop-off-road must be in",
     ),
     (["export", "{ds}", "--out", "{tmp}/m.onnx", "--opset", "7"], "expected a whole number ≥ 11"),
     (["export", "{ds}", "--out", "{tmp}/m.onnx", "--tolerance", "1e308"], "in [0, 1]"),
@@ -179,3 +179,26 @@ def test_an_unknown_option_is_reported_with_the_verbs_usage(capsys):
     with pytest.raises(SystemExit):
         main(["train", "driver", "--out", "x", "--bogus"])
     assert "gazedrive train driver: error: unrecognized arguments: --bogus" in capsys.readouterr().err
+
+
+def test_evaluate_and_report_say_what_they_were_handed_instead_of_a_reproduction(
+    tiny_dataset, tmp_path, capsys
+):
+    dataset = tiny_dataset.root
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "weights.safetensors").write_bytes(b"")
+    (tmp_path / "half" / "data").mkdir(parents=True)
+    cases = [
+        ("evaluate", dataset, "a dataset, not a reproduction folder"),
+        ("report", dataset, "a dataset, not a reproduction folder"),
+        ("evaluate", run, "a training run, not a reproduction folder"),
+        ("evaluate", tmp_path / "nope", "no such folder"),
+        ("evaluate", tmp_path / "half", "not a reproduction folder (no runs/)"),
+    ]
+    for verb, folder, said in cases:
+        assert main([verb, str(folder)]) == 2
+        err = capsys.readouterr().err
+        assert f"{folder}: {said}" in err and "runs/seed_<n>/<model>/" in err, err
+        assert err.count("\n") == 1
+    assert not (dataset / "eval").exists() and not (dataset / "report").exists()

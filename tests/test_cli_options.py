@@ -143,7 +143,8 @@ def test_exclude_rename_scale_defaults_and_tasks():
         (["--count", "1" + "0" * 25], "--count 1" + "0" * 25 + ": count must fit in 64 bits"),
         (["--count", "9" * 40], "--count 999999999999…(40 digits): count must fit in 64 bits"),
         (["--count", "0"], "--count 0: expected a number > 0"),
-        (["--rate", "2"], "rate must be ≤ 1, got 2.0"),  # the dataclass's own ValueError
+        # the dataclass's own ValueError, its field named as the option typed
+        (["--rate", "2"], "--rate must be ≤ 1, got 2.0"),
     ],
 )
 def test_bad_values_are_refused_in_one_line_naming_the_option(argv, message):
@@ -279,6 +280,10 @@ def test_train_options_fill_from_the_task_defaults():
         (["evaluate", "{tmp}", "--tracks", "9" * 25], "--tracks 9999999999999999999999999"),
         (["sync", "{tmp}", "--weight-decay", "nan"], "--weight-decay nan"),
         (["salmaps", "{tmp}", "--sigma", "inf"], "--sigma inf: sigma_frac must be a finite"),
+        # a config's own check names the option (a renamed one too), not the field
+        (["sync", "{tmp}", "--weight-decay", "2"], "error: --weight-decay must be in (0, 1]"),
+        (["salmaps", "{tmp}", "--sigma", "5"], "error: --sigma must be a fraction of the frame"),
+        (["sync", "{tmp}", "--outlier-radius", "-1"], "error: --outlier-radius must be a"),
     ],
 )
 def test_the_verbs_refuse_non_finite_and_huge_numbers_in_one_line(tmp_path, capsys, argv, message):

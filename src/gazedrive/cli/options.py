@@ -172,7 +172,19 @@ def config_from_args(config_cls: type[C], args: argparse.Namespace, **overrides:
     try:
         return config_cls(**values)
     except ValueError as exc:
-        raise GazedriveError(str(exc)) from exc
+        raise GazedriveError(_as_flag(str(exc), specs)) from exc
+
+
+def _as_flag(message: str, specs: Mapping[str, OptionSpec]) -> str:
+    """A config's check names its field (``weight_decay must be in (0, 1]``), which the
+    Python API's user sees; on the command line the same check names the option typed. A
+    scaled option (``--max-age-ms`` for ``max_age_s``) keeps the field's name, so that the
+    numbers in the message stay in the units it names."""
+    name, sep, rest = message.partition(" ")
+    spec = specs.get(name)
+    if spec is None or not sep or spec.scale is not None:
+        return message
+    return f"{spec.flag} {rest}"
 
 
 def _meta(f: dataclasses.Field, options: Mapping[str, Mapping[str, Any]] | None) -> dict:

@@ -33,6 +33,7 @@ from gazedrive.io import atomic_path, write_json
 from gazedrive.models.backend import BackendPolicy, check_exact_backend
 from gazedrive.models.pipeline import Pipeline, RunPolicy
 from gazedrive.parallel import require_ray, workers_field
+from gazedrive.reproduce.layout import require_reproduction
 from gazedrive.sim.drive import DriveSpec
 from gazedrive.sim.lockstep import Job, run_jobs
 
@@ -246,7 +247,7 @@ def evaluate_all(
     config = config or EvaluateConfig()
     if ray is not None:
         require_ray()  # before the offline part, not after it
-    root = Path(root)
+    root = require_reproduction(root, "evaluate")
     reader = DatasetReader(root / "data")
     runs = discover_runs(root / "runs")
     test = reader.episode_indices("test")

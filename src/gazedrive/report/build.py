@@ -28,11 +28,13 @@ from gazedrive.report.run_sections import (
     study_section,
 )
 from gazedrive.report.verdicts import summary_lines
+from gazedrive.reproduce.layout import require_reproduction
 
 
 def _load(root: Path) -> tuple[dict, dict]:
     path = root / "eval" / "results.json"
     if not path.is_file():
+        require_reproduction(root, "report")  # a dataset or a run handed over by mistake
         raise GazedriveError(f"{path}: missing; run `gazedrive evaluate {root}` first")
     results = read_json(path, "the evaluation results")
     samples_path = root / "eval" / "samples.npz"
