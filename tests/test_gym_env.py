@@ -114,6 +114,10 @@ def test_hood_frames_any_size_and_input_checks():
         CarRacingCameraEnv(camera="top", frame_size=64)
     with pytest.raises(ValueError, match="render_mode"):
         CarRacingCameraEnv(render_mode="human")
+    # the sizes collect and drive refuse, refused by the env too (one check, in CameraView)
+    for size in (8, 5000):
+        with pytest.raises(ValueError, match=f"between 16 and 1024, got {size}"):
+            gym.make("gazedrive/CarRacingHood-v0", frame_size=size)
 
 
 def test_frames_match_what_collect_records():

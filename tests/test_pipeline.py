@@ -65,6 +65,11 @@ def test_the_hud_never_reaches_the_models(data, tmp_path_factory, raw_frames):
     )
     assert np.array_equal(pipeline.act(scribbled), pipeline.act(raw_frames))
     assert not np.array_equal(scribbled, raw_frames)
+    # frames of another camera size are named, not left to fail in a torch broadcast
+    with pytest.raises(ValueError, match=r"takes 96×96 frames .* got 50×50"):
+        pipeline.act(np.zeros((50, 50, 3), np.uint8))
+    with pytest.raises(ValueError, match=r"got 128×96"):
+        pipeline.act(np.zeros((2, 128, 96, 3), np.uint8))
 
 
 @pytest.mark.parametrize("name", ["model2", "model3"])

@@ -43,3 +43,6 @@ SALMAP_KEYS = (
 
 # Cameras a dataset can be recorded through (meta/info.json "camera"; gazedrive.sim.view).
 CAMERAS = ("top", "hood")
+# Hood frame sides (px) a camera may render: below 16 the road is a few pixels, above 1024
+# a frame costs more than the simulator step it shows.
+MIN_FRAME_SIZE, MAX_FRAME_SIZE = 16, 1024

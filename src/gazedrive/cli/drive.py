@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from gazedrive import constants as K
 from gazedrive.cli.common import positive_int, whole_in
 
 EPILOG = """\
@@ -165,8 +166,10 @@ def run_human(args: argparse.Namespace) -> int:
     camera = args.camera or "hood"
     size = 96 if args.frame_size is None else args.frame_size
     scale = default_scale(size) if args.scale is None else args.scale
-    if not 16 <= size <= 1024:
-        raise GazedriveError(f"--frame-size must be between 16 and 1024, got {size}")
+    if not K.MIN_FRAME_SIZE <= size <= K.MAX_FRAME_SIZE:
+        raise GazedriveError(
+            f"--frame-size must be between {K.MIN_FRAME_SIZE} and {K.MAX_FRAME_SIZE}, got {size}"
+        )
     if camera == "top" and size != 96:
         raise GazedriveError("the top-down camera renders 96×96 only; use --camera hood")
     if size * scale > 4096:

@@ -198,7 +198,9 @@ class Pipeline(nn.Module):
         """:meth:`act`'s frames as a batch tensor, and whether they were one sample."""
         k = self.history[0]
         if k == 1:
-            return frames_batch(frames)
+            batch, single = frames_batch(frames)
+            self._check_frame_size(batch.shape)
+            return batch, single
         frames = np.asarray(frames)
         single = frames.ndim == 4
         batch = frames[None] if single else frames
@@ -212,7 +214,18 @@ class Pipeline(nn.Module):
                 f"this driver takes {k} stacked frames per sample: uint8 ({k}, H, W, 3) or "
                 f"(N, {k}, H, W, 3), got {frames.dtype} {frames.shape}"
             )
+        self._check_frame_size(batch.shape)
         return torch.from_numpy(np.ascontiguousarray(batch)), single
+
+    def _check_frame_size(self, shape: tuple[int, ...]) -> None:
+        # The HUD mask is built for the camera's frames; any other size would fail deep in
+        # torch with a broadcast error that names no frame.
+        if tuple(shape[-3:-1]) != self.frame_shape:
+            h, w = self.frame_shape
+            raise ValueError(
+                f"this driver takes {h}×{w} frames (its camera's, as trained), got "
+                f"{shape[-3]}×{shape[-2]}"
+            )
 
     def attention_map(self, frames: np.ndarray) -> np.ndarray | None:
         """The [0, 1] attention the driver's input is multiplied with, (N, 96, 96) at the

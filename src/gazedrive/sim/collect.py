@@ -97,8 +97,11 @@ class CollectConfig(StageConfig):
             raise ValueError(
                 "the top-down camera renders 96×96 only; use --camera hood for other sizes"
             )
-        if not 16 <= self.frame_size <= 1024:
-            raise ValueError(f"frame_size must be between 16 and 1024, got {self.frame_size}")
+        if not K.MIN_FRAME_SIZE <= self.frame_size <= K.MAX_FRAME_SIZE:
+            raise ValueError(
+                f"frame_size must be between {K.MIN_FRAME_SIZE} and {K.MAX_FRAME_SIZE}, "
+                f"got {self.frame_size}"
+            )
         OracleParams(**self.oracle)
 
     def track_seed(self, episode: int) -> int:

@@ -45,7 +45,15 @@ class CameraView:
         if camera not in K.CAMERAS:
             raise ValueError(f"camera must be one of {', '.join(K.CAMERAS)}, got {camera!r}")
         if camera == "top" and frame_size != 96:
-            raise ValueError("the top-down camera renders 96×96 only; use the hood camera")
+            raise ValueError(
+                f"the top-down camera renders 96×96 only, got frame_size={frame_size}; "
+                "use the hood camera for other sizes"
+            )
+        if not K.MIN_FRAME_SIZE <= frame_size <= K.MAX_FRAME_SIZE:
+            raise ValueError(
+                f"frame_size must be between {K.MIN_FRAME_SIZE} and {K.MAX_FRAME_SIZE}, "
+                f"got {frame_size}"
+            )
         self.camera, self.frame_size = camera, frame_size
         self._hood = HoodRenderer(make_camera(camera, frame_size)) if camera == "hood" else None
 
