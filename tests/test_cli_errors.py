@@ -102,6 +102,7 @@ BOUNDARY_CASES = [
     ),
     (["export", "{ds}", "--out", "{tmp}/m.onnx", "--opset", "7"], "expected a whole number ≥ 11"),
     (["export", "{ds}", "--out", "{tmp}/m.onnx", "--tolerance", "1e308"], "in [0, 1]"),
+    (["export", "{ds}", "--out", "{tmp}/m1.txt"], "--out must name an .onnx file, got '.txt'"),
     (["view", "{ds}", "--episode", "-1"], "expected a whole number ≥ 0"),
     (["drive", "--model", "{ds}", "--episode", "-3"], "expected a whole number ≥ 0"),
     (["drive", "--human", "--out", "{tmp}/h", "--scale", "100000"], "at most 4096"),
@@ -109,6 +110,10 @@ BOUNDARY_CASES = [
     (["drive", "--model", "{ds}", "--out", "{tmp}/o"], "--out is for --human"),
     (["drive", "--model", "{ds}", "--video", "{tmp}/v.avi"], "must be named .mp4 (H.264) or .gif"),
     (["drive", "--model", "{ds}", "--video-every", "4"], "--video-every needs --video FILE"),
+    # a flag of the other mode is refused, not silently ignored
+    (["drive", "--model", "{ds}", "--episode", "3"], "--episode is for --human"),
+    (["drive", "--human", "--out", "{tmp}/h", "--backend", "torch"], "--backend is for --model"),
+    (["drive", "--human", "--out", "{tmp}/h", "--video-every", "3"], "--video-every is for"),
     (
         ["gaze", "import-ogama", "{ds}", "--episodes", "{ds}", "--frame-rect", "0,0,1e-308,96"],
         "in [1, 100000]",

@@ -63,7 +63,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--video-every",
         type=positive_int,
-        default=2,
         metavar="N",
         help="--model: every N-th step in the video, played at 50/N fps: real time "
         "(default 2; 8 keeps a whole lap's GIF small)",
@@ -87,7 +86,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--backend",
         choices=("auto", "torch", "onnx", "int8", "onnx_int8"),
-        default="auto",
         help="--model: inference backend (default auto: the fastest on this CPU within "
         "0.05 of torch fp32's actions, timed once and cached in RUN/backend.json)",
     )
@@ -106,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
         raise GazedriveError(f"--seed must be a track seed in [0, 2**31), got {args.seed}")
     if args.human:
         return run_human(args)
-    if args.video_every != 2 and not args.video:
+    if args.video_every is not None and not args.video:
         raise GazedriveError("--video-every needs --video FILE")
     if args.out:
         raise GazedriveError("--out is for --human (a dataset); --model writes only --video FILE")
@@ -118,6 +116,11 @@ def run(args: argparse.Namespace) -> int:
         if getattr(args, name) is not None:
             flag = "--" + name.replace("_", "-")
             raise GazedriveError(f"{flag} is for --human; --model drives at the run's frame size")
+    if args.episode is not None:
+        raise GazedriveError(
+            "--episode is for --human (the dataset episode written); --model "
+            "drives one track, chosen with --seed"
+        )
     return run_model(args)
 
 
@@ -127,7 +130,7 @@ def run_model(args: argparse.Namespace) -> int:
     from gazedrive.models.backend import choose_backend
 
     seed = held_out_seeds(1)[0] if args.seed is None else args.seed
-    backend = args.backend
+    backend = args.backend or "auto"
     if backend == "auto":
         choice = choose_backend(args.model, "interactive")
         backend = choice.backend
@@ -139,7 +142,7 @@ def run_model(args: argparse.Namespace) -> int:
         seed,
         args.max_steps,
         args.video,
-        every=args.video_every,
+        every=args.video_every or 2,
         camera=args.camera,
         backend=backend,
     )
@@ -160,8 +163,13 @@ def run_human(args: argparse.Namespace) -> int:
 
     if not args.out:
         raise GazedriveError("--human needs --out DIR, the dataset to write the drive into")
-    if args.video:
-        raise GazedriveError("--video is for --model; --human records a dataset into --out")
+    for flag, given in (
+        ("--video", args.video),
+        ("--video-every", args.video_every),
+        ("--backend", args.backend),
+    ):
+        if given is not None:
+            raise GazedriveError(f"{flag} is for --model; --human records a dataset into --out")
     args.seed = 0 if args.seed is None else args.seed
     camera = args.camera or "hood"
     size = 96 if args.frame_size is None else args.frame_size

@@ -66,8 +66,14 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.is_dir():
         raise GazedriveError(f"{out}: is a folder; --out names the .onnx file to write")
+    if out.suffix.lower() != ".onnx":
+        # runtimes and viewers (Netron, onnxruntime's tools) pick the format by the name
+        raise GazedriveError(
+            f"{out}: --out must name an .onnx file, got {repr(out.suffix) if out.suffix else 'no suffix'}"
+        )
+    replaced = out.exists()
     pipeline = Pipeline.from_run(args.run)
-    message = f"{out}: {pipeline.kind} pipeline exported"
+    message = f"{out}: {pipeline.kind} pipeline exported" + (" (replaced)" if replaced else "")
     # Exported and checked under a temporary name: a graph that fails the check is not kept.
     with atomic_path(out) as tmp:
         export_onnx(pipeline, tmp, opset=args.opset)
