@@ -93,3 +93,25 @@ def test_drive_has_human_as_one_mode():
     assert default_scale(96) == 6  # a 576-px view of 96-px frames
     with pytest.raises(SystemExit):
         parser.parse_args(["drive", "--out", "x"])  # a mode is required
+
+
+@pytest.mark.parametrize(
+    "verb, maps, said",
+    [
+        ("import-ogama", ["1=0", "1=1"], "--map: trial 1 is mapped twice (0 and 1)"),
+        ("import-ogama", ["x=0"], "--map x=0: expected TRIAL=EPISODE with whole numbers"),
+        ("import-prolab", ["R1=0", "R1=2"], "--map: recording R1 is mapped twice (0 and 2)"),
+        ("import-eyelink", ["1=a"], "--map 1=a: expected BLOCK=EPISODE with a whole episode"),
+    ],
+)
+def test_a_map_key_given_twice_or_malformed_is_refused_before_reading(
+    tmp_path, capsys, verb, maps, said
+):
+    argv = ["gaze", verb, str(tmp_path / "never-read"), "--episodes", str(tmp_path / "ds")]
+    argv += ["--frame-rect", "0,0,96,96"] if verb == "import-ogama" else []
+    for m in maps:
+        argv += ["--map", m]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert said in err and err.count("\n") == 1, err
+    assert not any(tmp_path.iterdir())

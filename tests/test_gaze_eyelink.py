@@ -167,6 +167,21 @@ def test_import_eyelink_verb(tiny_dataset, tmp_path, capsys):
     assert "no recording(s) '7' to map (recordings: '1', '2')" in capsys.readouterr().err
 
 
+def test_two_blocks_mapped_to_one_episode_are_refused(tiny_dataset, tmp_path, capsys):
+    root = _dataset(tiny_dataset, tmp_path)
+    path = write_asc(tmp_path / "d.asc", block(), block(t0=2_200_000))
+    argv = ["gaze", "import-eyelink", str(path), "--episodes", str(root)]
+    assert main([*argv, "--map", "1=1", "--map", "2=1"]) == 2
+    assert (
+        f"{path}: --map: recordings '1' and '2' both map to episode 1; "
+        "expected one recording per episode"
+    ) in capsys.readouterr().err
+    assert not (root / "gaze").exists()
+    # Block 1 given as 1 and as "1": one block, two episodes; refused before any reading.
+    with pytest.raises(ValueError, match="names a recording twice"):
+        EyeLinkImportConfig(episode_map={1: 0, "1": 1})
+
+
 def _edit(tmp_path: Path, edit) -> Path:
     path = write_asc(tmp_path / "bad.asc", block())
     lines = path.read_text().splitlines()

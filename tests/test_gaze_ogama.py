@@ -9,7 +9,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fixtures.ogama import COLUMNS, GAZE_FRAME, RECT, T0, trial_data, write_db, write_text
+from fixtures.ogama import (
+    COLUMNS,
+    GAZE_FRAME,
+    RECT,
+    T0,
+    TEMPLATE,
+    trial_data,
+    write_db,
+    write_text,
+)
+from gazedrive.cli import main
 from gazedrive.data.salmaps import SalmapsReader
 from gazedrive.errors import GazedriveError
 from gazedrive.gaze.ogama import OgamaImportConfig, import_ogama, read_recordings, to_stream
@@ -329,3 +339,35 @@ def test_database_text_fields_stored_as_blobs_or_numbers_are_read_as_text(tmp_pa
     (rec,), source = read_recordings(db)
     assert rec.trial_name == "42" and "\ufffdL" in rec.events["param"].tolist()
     assert to_stream(rec, CONFIG, (96, 96), source).markers == {"start": 500.5, "end": 503.48}
+
+
+def test_two_trials_mapped_to_one_episode_are_refused(tiny_dataset, tmp_path, capsys):
+    root = tmp_path / "ds"
+    shutil.copytree(tiny_dataset.root, root)
+    export = write_text(tmp_path / "s.txt", [trial_data(1), trial_data(2)])
+    rect = ",".join(f"{v:g}" for v in RECT)
+    argv = ["gaze", "import-ogama", str(export), "--episodes", str(root), "--frame-rect", rect]
+    assert main([*argv, "--map", "1=0", "--map", "2=0"]) == 2
+    assert (
+        f"{export}: --map: trials 1 and 2 both map to episode 0; expected one trial per episode"
+        in capsys.readouterr().err
+    )
+    assert _no_output(root)
+    # The same trial under two spellings would be one key with two episodes.
+    with pytest.raises(ValueError, match="names a trial twice"):
+        OgamaImportConfig(frame_rect=RECT, episode_map={1: 0, "01": 1})
+
+
+def test_an_empty_project_database_says_it_holds_no_recordings(tiny_dataset, tmp_path):
+    root = tmp_path / "ds"
+    shutil.copytree(tiny_dataset.root, root)
+    empty = tmp_path / "og_empty.db"
+    shutil.copyfile(TEMPLATE, empty)  # OGAMA's own template: nobody recorded yet
+    for subject in ("", "P01"):
+        with pytest.raises(GazedriveError) as info:
+            import_ogama(empty, root, OgamaImportConfig(frame_rect=RECT, subject=subject))
+        assert str(info.value) == (
+            f"{empty}: the database holds no recordings (table Subjects is empty); expected an "
+            "OGAMA project with at least one recorded or imported subject"
+        )
+    assert _no_output(root)

@@ -182,8 +182,8 @@ def test_import_prolab_verb_in_order_and_with_a_frame_rect(tiny_dataset, tmp_pat
     assert "episode 1:" in capsys.readouterr().out
     assert main(argv) == 2  # again without --overwrite: refused, one line
     assert "--overwrite" in capsys.readouterr().err
-    assert main([*argv, "--participant", "P02"]) == 2
-    assert "no subject 'P02' (subjects: P01)" in capsys.readouterr().err
+    assert main([*argv, "--participant", "P02"]) == 2  # named as the option is: participant
+    assert "no participant 'P02' (participants: P01)" in capsys.readouterr().err
     assert main([*argv, "--marker", "start=F9", "--overwrite"]) == 2
     err = capsys.readouterr().err
     assert "no event 'F9' (start)" in err and "'KeyboardEvent:F5'" in err and "--marker" in err
@@ -208,7 +208,7 @@ def set_field(lines: list[str], index: int, column: str, value: str) -> None:
     ("edit", "message"),
     [
         (lambda ls: ls.__setitem__(0, ls[0].replace("Gaze point Y [DACS px]", "Gaze Y")),
-         r"bad\.tsv, line 1: missing column 'Gaze point y'"),
+         r"bad\.tsv, line 1: missing column 'Gaze point Y'$"),
         (lambda ls: ls.__setitem__(0, ls[0].replace("Gaze point X [DACS px]", "Gaze point X [MCS norm]")),
          r"line 1: column 'Gaze point X \[MCS norm\]' is not in pixels"),
         (lambda ls: ls.__setitem__(0, ls[0].replace("Recording timestamp [μs]", "Recording timestamp")),
@@ -232,6 +232,15 @@ def set_field(lines: list[str], index: int, column: str, value: str) -> None:
          r"bad\.tsv: a decimal point and a decimal comma in one file"),
         (lambda ls: ls.__setitem__(6, ls[6] + "\textra\tfields"),
          r"line 7: 33 fields, the header has 31"),
+        # Cut rows: not padded into a sample without gaze, nor a participant named "".
+        (lambda ls: ls.__setitem__(6, "\t".join(ls[6].split("\t")[:18])),
+         r"bad\.tsv, line 7: 18 fields, the header has 31$"),
+        (lambda ls: ls.__setitem__(6, "\t".join(ls[6].split("\t")[:3])),
+         r"bad\.tsv, line 7: 3 fields, the header has 31$"),
+        # A mouse row whose empty trailing cells were trimmed (Pro Lab writes them all): the
+        # same as a row cut short, which fields went missing is unknown.
+        (lambda ls: ls.__setitem__(3, ls[3].rstrip("\t")),
+         r"bad\.tsv, line 4: 13 fields, the header has 31$"),
         (lambda ls: set_field(ls, 6, "Sensor", ""),
          r"line 7: row is neither a gaze sample nor an event"),
         (lambda ls: set_field(ls, 2, "Recording resolution width [px]", "19.5"),
@@ -287,7 +296,9 @@ def test_time_unit_option_and_units_in_parentheses(tmp_path):
 def test_several_participants_and_no_screen_size(tmp_path):
     other = [{**r, "Participant name": "P02"} for r in recording("R9")]
     path = write_export(tmp_path / "two.tsv", [recording(), other])
-    with pytest.raises(GazedriveError, match=r"2 subjects \(P01, P02\); choose one with --subject"):
+    with pytest.raises(
+        GazedriveError, match=r"2 participants \(P01, P02\); choose one with --participant$"
+    ):
         read_prolab(path, CONFIG)
     (rec,) = read_prolab(path, ProLabImportConfig(participant="p02"))
     assert rec.key == "R9" and rec.extra["participant"] == "P02"
@@ -412,3 +423,63 @@ def test_a_non_number_in_a_sample_is_always_refused(workdir, k, column, token):
 @given(st.integers(0, 99), st.sampled_from(NUMERIC), NOT_NUMBERS)
 def test_a_non_number_in_a_sample_is_always_refused_10k(workdir, k, column, token):
     _garbage_refused(workdir, k, column, token)
+
+
+def test_two_recordings_mapped_to_one_episode_are_refused(tiny_dataset, tmp_path, capsys):
+    root = _dataset(tiny_dataset, tmp_path)
+    path = write_export(tmp_path / "e.tsv", [recording("Recording1"), recording("Recording2")])
+    argv = ["gaze", "import-prolab", str(path), "--episodes", str(root)]
+    assert main([*argv, "--map", "Recording1=0", "--map", "Recording2=0"]) == 2
+    err = capsys.readouterr().err
+    assert (
+        f"{path}: --map: recordings 'Recording1' and 'Recording2' both map to episode 0; "
+        "expected one recording per episode"
+    ) in err
+    assert "\n" not in err.strip() and not (root / "gaze").exists()  # nothing written
+    assert main([*argv, "--map", "Recording1=0", "--map", "Recording2=3"]) == 0
+    assert stream_episodes(root) == [0, 3]
+
+
+def test_a_blank_participant_name_is_shown_as_empty(tmp_path):
+    rows = recording()
+    sample = next(r for r in rows if r.get("Sensor") == "Eye Tracker")
+    sample["Participant name"] = ""  # a full-width row whose cell is empty
+    path = write_export(tmp_path / "blank.tsv", [rows])
+    with pytest.raises(GazedriveError, match=r"2 participants \('', P01\); choose one with "):
+        read_prolab(path, CONFIG)
+
+
+@st.composite
+def cut_rows(draw) -> tuple[bytes, int, int]:
+    """An export with one or more data rows cut to fewer fields than the header; the line
+    number and field count of the first cut row."""
+    rows = [[row.get(c, "") for c in COLUMNS] for row in recording("R1", seconds=0.2)]
+    cuts = draw(st.lists(st.integers(0, len(rows) - 1), min_size=1, max_size=3, unique=True))
+    for i in cuts:  # at least the timestamp stays, so the line is not blank
+        rows[i] = rows[i][: draw(st.integers(1, len(COLUMNS) - 1))]
+    newline = draw(st.sampled_from(["\r\n", "\n"]))
+    text = newline.join("\t".join(r) for r in [COLUMNS, *rows]) + newline
+    first = min(cuts)
+    return text.encode(draw(st.sampled_from(["utf-8", "utf-16"]))), first + 2, len(rows[first])
+
+
+def _cut_refused(workdir: Path, case: tuple[bytes, int, int]) -> None:
+    data, line, fields = case
+    path = workdir / "cut.tsv"
+    path.write_bytes(data)
+    with pytest.raises(GazedriveError) as info:
+        read_prolab(path, PROP_CONFIG)
+    assert str(info.value) == f"{path}, line {line}: {fields} fields, the header has 31"
+
+
+@FAST
+@given(cut_rows())
+def test_any_row_with_fewer_fields_than_the_header_is_refused_by_line(workdir, case):
+    _cut_refused(workdir, case)
+
+
+@pytest.mark.slow
+@SLOW
+@given(cut_rows())
+def test_any_row_with_fewer_fields_than_the_header_is_refused_by_line_10k(workdir, case):
+    _cut_refused(workdir, case)

@@ -210,3 +210,28 @@ def test_synth_dataset_writes_real_streams_and_refuses_to_overwrite(tiny_dataset
         synth_dataset(root, CONFIG, episodes=[3], progress=False)
     with pytest.raises(GazedriveError, match=r"no episode\(s\) 9"):
         synth_dataset(root, CONFIG, episodes=[9], progress=False)
+
+
+def test_synth_dataset_writes_nothing_when_an_episode_fails(tiny_dataset, tmp_path):
+    root = tmp_path / "ds"
+    shutil.copytree(tiny_dataset.root, root)
+    data = root / "data" / "ep_000001.parquet"
+    good = data.read_bytes()
+    data.write_bytes(good[: len(good) // 2])  # episode 1 cut short: read after episode 0
+    with pytest.raises(GazedriveError, match=r"ep_000001\.parquet: corrupt episode data file"):
+        synth_dataset(root, CONFIG, progress=False)
+    assert not (root / "gaze").exists()  # episode 0's stream was built but not written
+    data.write_bytes(good)  # repaired: the rerun needs no --overwrite
+    paths = synth_dataset(root, CONFIG, progress=False)
+    assert [p.name for p in paths] == [f"ep_{i:06d}.parquet" for i in range(5)]
+
+
+def test_an_episode_named_twice_is_synthesised_once(tiny_dataset, tmp_path):
+    root = tmp_path / "ds"
+    shutil.copytree(tiny_dataset.root, root)
+    paths = synth_dataset(root, CONFIG, episodes=[3, 0, 3, 0], progress=False)
+    assert [p.name for p in paths] == ["ep_000003.parquet", "ep_000000.parquet"]
+    assert sorted(p.name for p in (root / "gaze").glob("*.parquet")) == [
+        "ep_000000.parquet",
+        "ep_000003.parquet",
+    ]

@@ -7,6 +7,7 @@ import argparse
 import dataclasses
 
 from gazedrive.cli.common import whole_in
+from gazedrive.cli.gaze_args import episode_map as parse_map
 from gazedrive.cli.gaze_args import int_list, pair, rect
 from gazedrive.cli.gaze_screen import add_import_eyelink, add_import_prolab
 from gazedrive.cli.options import add_config_options, config_from_args
@@ -153,7 +154,8 @@ def run_synth(args: argparse.Namespace) -> int:
         args.dataset, config, args.episodes, overwrite=args.overwrite, progress=not args.no_progress
     )
     print(
-        f"{args.dataset}: wrote {len(written)} synthetic gaze streams (config {config.config_hash()})"
+        f"{args.dataset}: wrote {len(written)} synthetic gaze stream{'s' * (len(written) != 1)} "
+        f"(config {config.config_hash()})"
     )
     return 0
 
@@ -161,10 +163,7 @@ def run_synth(args: argparse.Namespace) -> int:
 def run_import(args: argparse.Namespace) -> int:
     from gazedrive.gaze.ogama import OgamaImportConfig, import_ogama
 
-    try:
-        episode_map = {int(k): int(v) for k, v in (args.map or [])}
-    except ValueError:
-        raise GazedriveError("--map takes whole numbers: TRIAL=EPISODE, e.g. --map 1=0") from None
+    episode_map = parse_map(args.map, "trial", int)
     try:
         config = OgamaImportConfig(
             frame_rect=args.frame_rect,

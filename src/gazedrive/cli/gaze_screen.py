@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from gazedrive.cli.gaze_args import episode_map as parse_map
 from gazedrive.cli.gaze_args import pair, rect
 from gazedrive.errors import GazedriveError
 
@@ -108,13 +109,11 @@ def _screen_options(p: argparse.ArgumentParser, key: str, key_help: str, markers
         "dataset's episodes in order)",
     )
     p.add_argument("--overwrite", action="store_true", help="replace existing gaze streams")
+    p.set_defaults(map_key=key.lower())  # what --map's errors call a key: recording, block
 
 
 def _screen_config(cls: type, args: argparse.Namespace, **kw: object) -> object:
-    try:
-        episode_map = {k: int(v) for k, v in (args.map or [])}
-    except ValueError:
-        raise GazedriveError("--map takes KEY=EPISODE with a whole episode number") from None
+    episode_map = parse_map(args.map, args.map_key)
     try:
         return cls(
             frame_rect=args.frame_rect,

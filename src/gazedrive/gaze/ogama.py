@@ -37,7 +37,7 @@ from gazedrive.data.reader import DatasetReader
 from gazedrive.errors import GazedriveError
 from gazedrive.gaze.ogama_read import read_recordings
 from gazedrive.gaze.ogama_recording import OgamaRecording
-from gazedrive.gaze.screen_import import check_frame_rect, plan_episodes, to_frame
+from gazedrive.gaze.screen_import import by_key, check_frame_rect, plan_episodes, to_frame
 from gazedrive.gaze.stream import GazeStream, refuse_existing, write_stream
 
 __all__ = ["OgamaImportConfig", "import_ogama", "read_recordings", "to_stream"]
@@ -58,9 +58,10 @@ class OgamaImportConfig(StageConfig):
         object.__setattr__(
             self, "marker_keys", {str(k): str(v) for k, v in self.marker_keys.items()}
         )
-        object.__setattr__(
-            self, "episode_map", {int(k): int(v) for k, v in self.episode_map.items()}
-        )
+        episode_map = {int(k): int(v) for k, v in self.episode_map.items()}
+        if len(episode_map) != len(self.episode_map):  # 1 and "01": one trial, two episodes
+            raise ValueError(f"episode_map names a trial twice: {self.episode_map}")
+        object.__setattr__(self, "episode_map", episode_map)
         if self.event_time not in ("trial", "absolute"):
             raise ValueError(f"event_time must be 'trial' or 'absolute', got {self.event_time!r}")
 
@@ -158,7 +159,12 @@ def import_ogama(
     recordings, source = read_recordings(path, config.subject)
     height, width = reader.dataset_info.height, reader.dataset_info.width
     episodes = reader.episode_indices()
-    by_trial = {r.trial_sequence: r for r in sorted(recordings, key=lambda r: r.trial_sequence)}
+    by_trial = by_key(
+        sorted(recordings, key=lambda r: r.trial_sequence),
+        lambda r: r.trial_sequence,
+        Path(path),
+        "trial",
+    )
     plan = plan_episodes(
         list(by_trial), episodes, config.episode_map, Path(path), Path(root), "trial"
     )

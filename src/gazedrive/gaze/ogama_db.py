@@ -44,6 +44,11 @@ def _query_database(con: sqlite3.Connection, path: Path, subject: str) -> _Datab
         if required.lower() not in tables:
             raise GazedriveError(f"{path}: not an OGAMA project database (no table {required})")
     subjects = [_text(s) for (s,) in con.execute("select SubjectName from Subjects order by ID")]
+    if not subjects:  # OGAMA's empty template, or a project nobody was recorded into yet
+        raise GazedriveError(
+            f"{path}: the database holds no recordings (table Subjects is empty); expected an "
+            "OGAMA project with at least one recorded or imported subject"
+        )
     subject = choose_subject(subject, subjects, str(path))
     table = tables.get(f"{subject}rawdata".lower())
     if table is None:

@@ -46,20 +46,27 @@ def one_line(name: str) -> str:
 
 
 def names_text(names: list[str]) -> str:
-    return ", ".join(one_line(n) for n in names) or "none"
+    # An empty name ('' from a blank cell) shown as '', not as nothing between two commas.
+    return ", ".join(one_line(n) if n else "''" for n in names) or "none"
 
 
-def choose_subject(subject: str, subjects: list[str], where: str) -> str:
+def choose_subject(
+    subject: str, subjects: list[str], where: str, what: str = "subject", flag: str = "--subject"
+) -> str:
+    """The subject asked for (any case), else the only one; ``what`` and ``flag`` name them as
+    the importer's option does (Pro Lab: participant, --participant)."""
+    if not subjects:
+        raise GazedriveError(f"{where}: no {what}s in it, so nothing to import")
     if subject:
         match = [s for s in subjects if s.lower() == subject.lower()]
         if not match:
             raise GazedriveError(
-                f"{where}: no subject {subject!r} (subjects: {names_text(subjects)})"
+                f"{where}: no {what} {subject!r} ({what}s: {names_text(subjects)})"
             )
         return match[0]
     if len(set(subjects)) != 1:
         raise GazedriveError(
-            f"{where}: {len(set(subjects))} subjects ({names_text(subjects)}); "
-            "choose one with --subject"
+            f"{where}: {len(set(subjects))} {what}s ({names_text(subjects)}); "
+            f"choose one with {flag}"
         )
     return subjects[0]

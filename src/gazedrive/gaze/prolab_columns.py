@@ -32,7 +32,8 @@ class Header:
     def find(
         self, base: str, units: tuple[str, ...] | None = None, need: bool = False
     ) -> int | None:
-        hits = [i for i, (b, _) in enumerate(self.parts) if b == base]
+        """The position of column ``base`` (any case; spelled as Pro Lab does, for messages)."""
+        hits = [i for i, (b, _) in enumerate(self.parts) if b == base.lower()]
         if units is not None:
             fit = [i for i in hits if self.parts[i][1] in units]
             if hits and not fit:
@@ -44,7 +45,7 @@ class Header:
         if len(hits) > 1:
             raise GazedriveError(f"{self.where}: column {self.names[hits[1]]!r} appears twice")
         if not hits and need:
-            raise GazedriveError(f"{self.where}: missing column {base.capitalize()!r}")
+            raise GazedriveError(f"{self.where}: missing column {base!r}")
         return hits[0] if hits else None
 
 

@@ -65,15 +65,19 @@ def _read_header(path: Path, text: str, lines: list[str]) -> tuple[int, Header]:
 
 
 def _split_rows(lines: list[str], start: int, width: int, where: str) -> list[tuple[str, list]]:
-    """(label, fields padded to the header's width) of each non-blank line after the header."""
+    """(label, fields cut to the header's width) of each non-blank line after the header."""
     rows = []
     for n, line in enumerate(lines[start + 1 :], start + 2):
         if not line.strip():
             continue
         fields = line.split("\t")
-        if len(fields) > width and any(f.strip() for f in fields[width:]):
+        # Pro Lab writes every column on every row, an empty cell as nothing between two tabs,
+        # so a shorter row is a line cut or damaged after export: which of its fields moved is
+        # unknown, and padding it would read a cut sample as a lost one (or its participant as
+        # ""). Extra fields are accepted only when empty (a trailing tab adds one).
+        if len(fields) < width or (len(fields) > width and any(f.strip() for f in fields[width:])):
             raise GazedriveError(f"{where}, line {n}: {len(fields)} fields, the header has {width}")
-        rows.append((f"line {n}", [f.strip() for f in fields] + [""] * (width - len(fields))))
+        rows.append((f"line {n}", [f.strip() for f in fields[:width]]))
     if not rows:
         raise GazedriveError(f"{where}: header only, no samples")
     return rows
@@ -103,9 +107,9 @@ def read_rows(path: Path, time_unit: str) -> tuple[Rows, float]:
     text = read_text(path)
     lines = [line.rstrip("\r") for line in text.split("\n")]
     start, header = _read_header(path, text, lines)
-    c_time = header.find("recording timestamp", need=True)
-    c_x = header.find("gaze point x", PIXEL_UNITS, need=True)
-    c_y = header.find("gaze point y", PIXEL_UNITS, need=True)
+    c_time = header.find("Recording timestamp", need=True)
+    c_x = header.find("Gaze point X", PIXEL_UNITS, need=True)
+    c_y = header.find("Gaze point Y", PIXEL_UNITS, need=True)
     optional = {key: header.find(key) for key in OPTIONAL_COLUMNS}
     c_w = header.find("recording resolution width", PIXEL_UNITS)
     c_h = header.find("recording resolution height", PIXEL_UNITS)

@@ -10,13 +10,15 @@ does what the OGAMA import does with its trials, so every file format behaves al
   is where gazedrive's own full-screen player puts the frame (:func:`gazedrive.gaze.tobii.
   fit_rect`: the largest whole-number scale, centred) on the screen size the file records;
 - events whose text is a configured marker (``start=F5``) become the stream's sync markers;
-- one recording becomes one episode (``--map KEY=EPISODE``, else in order), and every
-  recording is turned into a checked stream before any file is written.
+- one recording becomes one episode (``--map KEY=EPISODE``, else in order; two recordings
+  never share an episode), and every recording is turned into a checked stream before any
+  file is written.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -81,6 +83,8 @@ class ScreenImportConfig(StageConfig):
             raise ValueError("markers must name at least one marker, e.g. start=F5")
         object.__setattr__(self, "markers", {str(k): str(v) for k, v in self.markers.items()})
         episode_map = {str(k): int(v) for k, v in self.episode_map.items()}
+        if len(episode_map) != len(self.episode_map):  # 1 and "1": one key, two episodes
+            raise ValueError(f"episode_map names a recording twice: {self.episode_map}")
         if any(v < 0 for v in episode_map.values()):
             raise ValueError(f"episode numbers must be >= 0, got {episode_map}")
         object.__setattr__(self, "episode_map", episode_map)
@@ -163,6 +167,17 @@ def to_stream(
     return stream
 
 
+def by_key(recordings: list, key: Callable[[Any], Any], path: Path, what: str) -> dict:
+    """Recordings by their --map key, refusing two under one key (the dict would keep one)."""
+    found: dict = {}
+    for rec in recordings:
+        k = key(rec)
+        if k in found:
+            raise GazedriveError(f"{path}: two {what}s are both {k!r}; expected unique {what}s")
+        found[k] = rec
+    return found
+
+
 def plan_episodes(
     keys: list,
     episodes: list[int],
@@ -171,7 +186,8 @@ def plan_episodes(
     root: Path,
     what: str = "recording",
 ) -> dict:
-    """Recording (or OGAMA trial) key → episode: the configured map, else in order."""
+    """Recording (or OGAMA trial) key → episode: the configured map, else in order. Two
+    recordings never share an episode: the second stream would replace the first."""
     if episode_map:
         unknown = [k for k in episode_map if k not in keys]
         if unknown:
@@ -187,6 +203,20 @@ def plan_episodes(
                 f"say which {what} is which episode with --map {what.upper()}=EPISODE"
             )
         plan = dict(zip(keys, episodes, strict=False))
+    first: dict[int, Any] = {}
+    for key, episode in plan.items():
+        if episode not in first:
+            first[episode] = key
+        elif episode_map:
+            raise GazedriveError(
+                f"{path}: --map: {what}s {first[episode]!r} and {key!r} both map to episode "
+                f"{episode}; expected one {what} per episode"
+            )
+        else:  # in order onto a list of episodes that names one twice: a damaged index
+            raise GazedriveError(
+                f"{root}: episode {episode} is listed twice in {K.META_DIR}/{K.EPISODES_FILE}; "
+                "expected each episode once"
+            )
     missing = sorted(set(plan.values()) - set(episodes))
     if missing:
         raise GazedriveError(
@@ -207,12 +237,10 @@ def attach(
     path, root = Path(path), Path(root)
     reader = DatasetReader(root)
     height, width = reader.dataset_info.height, reader.dataset_info.width
-    by_key = {r.key: r for r in recordings}
-    plan = plan_episodes(
-        list(by_key), reader.episode_indices(), config.episode_map, path, Path(root)
-    )
+    found = by_key(recordings, lambda r: r.key, path, "recording")
+    plan = plan_episodes(list(found), reader.episode_indices(), config.episode_map, path, root)
     streams = {
-        ep: to_stream(by_key[key], config, (width, height), source) for key, ep in plan.items()
+        ep: to_stream(found[key], config, (width, height), source) for key, ep in plan.items()
     }
     refuse_existing(root, list(streams), overwrite)
     written = {ep: write_stream(root, ep, s) for ep, s in streams.items()}

@@ -73,7 +73,7 @@ from gazedrive import constants as K
 from gazedrive.data.reader import DatasetReader
 from gazedrive.errors import GazedriveError
 from gazedrive.gaze.road_view import KINDS
-from gazedrive.gaze.stream import GazeStream, refuse_existing, write_stream
+from gazedrive.gaze.stream import GazeStream, refuse_existing, stream_path, write_stream
 from gazedrive.gaze.synth_config import SynthGazeConfig
 from gazedrive.gaze.synth_eye import draw_fixations, min_jerk, road_view, sample_positions
 from gazedrive.sim.base import Camera
@@ -165,9 +165,13 @@ def synth_dataset(
     overwrite: bool = False,
     progress: bool = True,
 ) -> list[Path]:
-    """Write a synthetic stream for each episode of a dataset (all of them by default)."""
+    """Write a synthetic stream for each episode of a dataset (all of them by default).
+
+    Every stream is built before the first is written: an episode that cannot be read stops
+    the run with nothing written, so a rerun after the repair needs no --overwrite."""
     reader = DatasetReader(root)
-    chosen = reader.episode_indices() if episodes is None else list(episodes)
+    # An episode named twice is synthesised once (same seed, same stream): in the order given.
+    chosen = reader.episode_indices() if episodes is None else list(dict.fromkeys(episodes))
     missing = sorted(set(chosen) - set(reader.episode_indices()))
     if missing:
         raise GazedriveError(
@@ -177,9 +181,9 @@ def synth_dataset(
         raise GazedriveError(f"{root}: the dataset has no episodes; run gazedrive collect first")
     refuse_existing(root, chosen, overwrite)
     camera = camera or camera_for(reader.dataset_info)
-    written = []
+    streams: dict[int, GazeStream] = {}
     for i in tqdm(chosen, desc="gaze synth", unit="ep", disable=not progress):
-        stream, _ = synthesize(
+        streams[i], _ = synthesize(
             reader.load_table(i),
             reader.load_track(i),
             reader.load_meta(i),
@@ -187,6 +191,7 @@ def synth_dataset(
             config,
             episode=i,
         )
-        written.append(write_stream(root, i, stream))
+        streams[i].check(str(stream_path(root, i)))  # write_stream's check, before any write
+    written = [write_stream(root, i, stream) for i, stream in streams.items()]
     config.save(Path(root) / K.GAZE_DIR / "config.json")
     return written

@@ -19,6 +19,8 @@ What we read:
 - ``Participant name``, ``Recording name``: one recording (of the chosen participant) is one
   episode; ``Recording resolution width/height`` give the screen size.
 
+Pro Lab writes every column on every row (an empty cell is an empty field), so a row with
+fewer fields than the header, or more that are not empty, is refused by its line number.
 Numbers are read as Pro Lab writes them in the exporting machine's locale: a decimal point
 or a decimal comma, never group separators. A file with both is refused. Every problem is a
 one-line :class:`~gazedrive.errors.GazedriveError` naming the file, line and column.
@@ -102,7 +104,9 @@ def read_prolab(path: str | Path, config: ProLabImportConfig) -> list[ScreenReco
             f"{rows.where}, {rows.labels[i]}: {kind} without a {rows.names[rows.time]}"
         )
     who = [rows.cell(f, "participant name") for _, f in rows.kept]
-    chosen = choose_subject(config.participant, sorted(set(who)), rows.where)
+    chosen = choose_subject(
+        config.participant, sorted(set(who)), rows.where, what="participant", flag="--participant"
+    )
     groups: dict[str, list[int]] = {}
     for i, (_, f) in enumerate(rows.kept):
         if who[i] == chosen:
