@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -148,3 +149,42 @@ def test_dagger_refuses_a_base_run_whose_dataset_is_not_there(speed_driver, tmp_
     with pytest.raises(GazedriveError, match=r"field 'data' is 'runs/old/data'"):
         dagger(base, tmp_path / "out", DaggerConfig(**TINY, workers=1), False)
     assert not (tmp_path / "out").exists()  # nothing half-made
+
+
+def test_dagger_resumes_only_from_its_own_base_run(speed_driver, tmp_path, monkeypatch):
+    import shutil
+
+    config = DaggerConfig(rounds=1, drives_per_round=1, max_steps=20, curve_tracks=0, workers=1)
+    out = tmp_path / "dagger"
+    saved = dagger(speed_driver, out, config, False)
+    state_file = out / "dagger.json"
+    # Another driver run (a copy: same task, same dataset) does not continue this folder.
+    other = tmp_path / "other"
+    shutil.copytree(speed_driver, other)
+    named = f"base run {speed_driver}, not of {other}; resume it from"
+    with pytest.raises(GazedriveError, match=re.escape(named)):
+        dagger(other, out, config, False)
+    assert json.loads(state_file.read_text()) == saved  # nothing trained on
+    # Another spelling of the same folder resumes (and redoes nothing), and so does a
+    # dagger.json holding a relative name, as older ones may, given from the folder it names.
+    os.symlink(speed_driver, tmp_path / "link")
+    assert dagger(tmp_path / "link", out, config, False) == saved
+    state_file.write_text(json.dumps({**saved, "base_run": speed_driver.name}))
+    monkeypatch.chdir(speed_driver.parent)
+    assert dagger(speed_driver, out, config, False)["rounds"] == saved["rounds"]
+
+
+def test_dagger_names_the_task_of_a_run_that_is_no_driver(speed_driver, tmp_path):
+    import shutil
+
+    base = tmp_path / "roadsal"
+    shutil.copytree(speed_driver, base)
+    config = json.loads((base / "config.json").read_text())
+    (base / "config.json").write_text(json.dumps({**config, "task": "roadsal"}))
+    with pytest.raises(GazedriveError, match=r"task is 'roadsal'; DAgger needs .*task 'driver'"):
+        dagger(base, tmp_path / "out", DaggerConfig(**TINY, workers=1), False)
+    (base / "config.json").write_text(json.dumps(config))
+    (base / "weights.safetensors").unlink()
+    with pytest.raises(GazedriveError, match=r"no weights\.safetensors; DAgger needs a trained"):
+        dagger(base, tmp_path / "out", DaggerConfig(**TINY, workers=1), False)
+    assert not (tmp_path / "out").exists()

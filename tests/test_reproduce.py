@@ -137,3 +137,24 @@ def test_reproduce_test_scale_runs_every_stage_and_resumes(tmp_path, capsys):
         assert image.n_frames == 4 and image.info["duration"] == 100
         shown = np.asarray(image.convert("RGB"))
     assert shown.shape == (96 * 3 + 18, (96 * 2 + 2) * 3, 3)  # + the speed strip below
+
+
+def test_reproduce_refuses_a_folder_that_is_not_a_reproduction(tmp_path, capsys):
+    run = tmp_path / "a_training_run"  # e.g. a copy of a run folder
+    run.mkdir()
+    (run / "config.json").write_text("{}")
+    assert main(["reproduce", "--scale", "test", "--out", str(run)]) == 2
+    err = capsys.readouterr().err
+    assert f"{run}: exists and is not a reproduction (no reproduce.json); choose another" in err
+    assert [p.name for p in run.iterdir()] == ["config.json"]  # nothing added
+    (tmp_path / "a_file").write_text("")
+    assert main(["reproduce", "--scale", "test", "--out", str(tmp_path / "a_file")]) == 2
+    assert "a_file: exists and is not a folder" in capsys.readouterr().err
+    # A new or empty folder starts a reproduction; one with reproduce.json resumes.
+    from gazedrive.reproduce.pipeline import check_reproduction_folder
+
+    check_reproduction_folder(tmp_path / "new")
+    (tmp_path / "empty").mkdir()
+    check_reproduction_folder(tmp_path / "empty")
+    (run / "reproduce.json").write_text("{}")
+    check_reproduction_folder(run)

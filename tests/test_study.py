@@ -5,11 +5,14 @@ from __future__ import annotations
 
 import json
 import os
+import re
+import shutil
 
 import numpy as np
 import pytest
 
 from fixtures.training import salmaps_dataset, trained
+from gazedrive.errors import GazedriveError
 from gazedrive.report.study_table import study_markdown, verdict
 from gazedrive.study.fusion import FusionStudyConfig, study_fusion, summarise_study, variants
 
@@ -121,3 +124,70 @@ def test_a_tiny_fusion_study_trains_evaluates_pairs_and_resumes(reproduction, tm
     again = study_fusion(reproduction, out, config, progress=False)  # resumes: nothing retrains
     assert again == summary
     assert (run / "weights.safetensors").stat().st_mtime_ns == stamp
+
+
+def test_one_seed_gives_means_without_an_interval():
+    config = FusionStudyConfig(seeds=1, fusions=("floor",))
+    row = {"seed": 0, "mse": 0.25, "reward": 2.6, "lap_fraction": 0.1, "laps_finished": 0}
+    summary = summarise_study({"Model1": [row], "floor (RoadSal)": [row]}, config)
+    text = study_markdown(summary)
+    assert "| Model1 | 0.2500 (n = 1, no interval) | — | 2.6 (n = 1, no interval) |" in text
+    assert "[" not in text.split("\n", 2)[2]  # no zero-width "[0.25, 0.25]" anywhere
+    three = {"Model1": [{**row, "seed": s} for s in range(3)]}
+    assert "0.2500 [0.2500, 0.2500]" in study_markdown(summarise_study(three, config))
+
+
+def test_study_help_pages_have_examples(capsys):
+    from gazedrive.cli import main
+
+    for argv in (["study", "--help"], ["study", "fusion", "--help"]):
+        with pytest.raises(SystemExit):
+            main(argv)
+        text = capsys.readouterr().out
+        assert "examples:\n" in text and "\n  gazedrive study fusion runs/repro" in text
+
+
+def test_a_study_resumes_only_with_the_settings_its_runs_were_trained_with(reproduction, tmp_path):
+    tiny = {"seeds": 1, "epochs": 1, "fusions": (), "tracks": 1, "workers": 1}
+    out = tmp_path / "study"
+    first = study_fusion(reproduction, out, FusionStudyConfig(**tiny, max_steps=30), False)
+    run = out / "seed_0" / "model1"
+    stamp = (run / "weights.safetensors").stat().st_mtime_ns
+    saved = (out / "config.json").read_text()
+    refused = {
+        "epochs 1 (now 2)": {"epochs": 2},
+        "batch_size 64 (now 8), speed_input True (now False)": {
+            "batch_size": 8,
+            "speed_input": False,
+        },
+    }
+    for named, change in refused.items():
+        config = FusionStudyConfig(**{**tiny, **change}, max_steps=30)
+        with pytest.raises(GazedriveError, match=re.escape(f"settings: {named}; use the")):
+            study_fusion(reproduction, out, config, False)
+    other = tmp_path / "other_repro"  # another reproduction (here: of the same data)
+    shutil.copytree(reproduction, other, symlinks=True)
+    with pytest.raises(GazedriveError, match=re.escape(f"root '{reproduction}' (now '{other}')")):
+        study_fusion(other, out, FusionStudyConfig(**tiny, max_steps=30), False)
+    assert (out / "config.json").read_text() == saved
+    # Other closed-loop sizes drive the kept runs again, without training them again.
+    longer = study_fusion(
+        reproduction, out, FusionStudyConfig(**{**tiny, "workers": 2}, max_steps=60), False
+    )
+    assert (run / "weights.safetensors").stat().st_mtime_ns == stamp
+    [was], [now] = first["table"]["Model1"]["per_seed"], longer["table"]["Model1"]["per_seed"]
+    assert (was["max_steps"], now["max_steps"], now["mse"]) == (30, 60, was["mse"])
+    assert json.loads((run / "study_eval.json").read_text()) == {
+        k: v for k, v in now.items() if k != "seed"
+    }
+    # A study folder an earlier resume left claiming settings its runs were not trained
+    # with is caught at the run.
+    claimed = json.loads((out / "config.json").read_text())
+    (out / "config.json").write_text(json.dumps({**claimed, "epochs": 2}))
+    with pytest.raises(GazedriveError, match=r"model1/config\.json: trained with .*epochs 1"):
+        study_fusion(reproduction, out, FusionStudyConfig(**{**tiny, "epochs": 2}), False)
+    # A folder that is not a study is never written to.
+    before = sorted(p.name for p in run.iterdir())
+    with pytest.raises(GazedriveError, match="exists and is not a fusion study"):
+        study_fusion(reproduction, run, FusionStudyConfig(**tiny), False)
+    assert sorted(p.name for p in run.iterdir()) == before

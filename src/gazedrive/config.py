@@ -55,3 +55,19 @@ class StageConfig:
         except (OSError, json.JSONDecodeError) as exc:
             raise GazedriveError(f"{path}: cannot read config JSON ({exc})") from exc
         return cls.from_dict(data, source=str(path))
+
+
+def check_resume_settings(
+    path: Path, saved: dict, now: dict, what: str, free: tuple[str, ...] = ("workers",)
+) -> None:
+    """Refuse to resume the folder whose settings ``path`` holds (``saved``) with other ones
+    (``now``), but for the ``free`` ones that do not change its results; DAgger's and the
+    fusion study's. ``now`` goes through JSON first: a tuple saved reads back as a list."""
+    now = json.loads(json.dumps(now))
+    changed = sorted(k for k in {*saved, *now} if k not in free and saved.get(k) != now.get(k))
+    if changed:
+        was = ", ".join(f"{k} {saved.get(k)!r} (now {now.get(k)!r})" for k in changed)
+        raise GazedriveError(
+            f"{path}: cannot resume with different {what} settings: {was}; use the original "
+            "ones or another --out"
+        )

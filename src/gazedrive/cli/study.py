@@ -15,6 +15,7 @@ examples:
   gazedrive study fusion runs/repro --out runs/s --seeds 3 --fusions floor two-stream
   gazedrive study fusion runs/repro --maps roadsal gaze          # + the perfect-gaze bound
   gazedrive study fusion runs/repro --out runs/repro/study       # after a kill: resumes
+  gazedrive study fusion runs/repro --out runs/repro/study --tracks 50  # redrives, no training
 
 Trains Model1 and one driver per fusion variant (multiply = the paper's Model2 with
 --maps roadsal, floor, channel, two-stream with each of --maps: the reproduction's RoadSal
@@ -25,14 +26,18 @@ RUN_DIR/data, over the same seeds and data order; evaluates each offline (eq. 6 
 episodes) and in closed loop on the held-out tracks; writes OUT/study.json and the table
 OUT/study.md: mean and 95 % t interval over seeds, and the paired difference to Model1.
 `gazedrive report RUN_DIR` includes the table when OUT is RUN_DIR/study.
+A rerun of OUT may add rows and seeds or change --tracks / --max-steps / --workers; other
+training settings (--epochs, --batch-size, --no-speed-input, RUN_DIR) are refused.
 """
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
+    p = verb_parser(
+        sub,
         "study",
         help="studies beyond the paper (fusion: how attention enters a driver)",
         description="Studies that train and evaluate many drivers on one reproduction.",
+        epilog=EPILOG,
     )
     studies = p.add_subparsers(dest="study", metavar="STUDY", required=True)
     f = verb_parser(

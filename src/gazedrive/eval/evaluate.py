@@ -22,6 +22,7 @@ import torch
 
 from gazedrive.config import StageConfig
 from gazedrive.data.reader import DatasetReader
+from gazedrive.data.reproduction import require_reproduction
 from gazedrive.data.salmaps import SalmapsReader
 from gazedrive.errors import GazedriveError
 from gazedrive.eval import saliency_eval as S
@@ -33,7 +34,6 @@ from gazedrive.io import atomic_path, write_json
 from gazedrive.models.backend import BackendPolicy, check_exact_backend
 from gazedrive.models.pipeline import Pipeline, RunPolicy
 from gazedrive.parallel import require_ray, workers_field
-from gazedrive.reproduce.layout import require_reproduction
 from gazedrive.sim.drive import DriveSpec
 from gazedrive.sim.lockstep import Job, run_jobs
 

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gazedrive.data.reproduction import require_reproduction
 from gazedrive.errors import GazedriveError
 from gazedrive.io import atomic_write, read_json
 from gazedrive.report.document import Document
@@ -28,7 +29,6 @@ from gazedrive.report.run_sections import (
     study_section,
 )
 from gazedrive.report.verdicts import summary_lines
-from gazedrive.reproduce.layout import require_reproduction
 
 
 def _load(root: Path) -> tuple[dict, dict]:

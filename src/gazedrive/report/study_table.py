@@ -16,7 +16,19 @@ def verdict(diff: dict, lower_is_better: bool) -> str:
 
 
 def cell(ci: dict, digits: int) -> str:
+    """``mean [low, high]``; with one seed only the mean: an interval needs ≥ 2 values, and
+    the zero-width one t_interval returns for n = 1 would read as certainty."""
+    if ci.get("n", 2) < 2:  # results written before n was stored had ≥ 2 seeds
+        return f"{ci['mean']:.{digits}f} (n = 1, no interval)"
     return f"{ci['mean']:.{digits}f} [{ci['low']:.{digits}f}, {ci['high']:.{digits}f}]"
+
+
+def diff_cell(diff: dict, digits: int, lower_is_better: bool) -> str:
+    """A paired difference and its verdict; with one seed only the difference (its cell
+    already says no interval, so no call can be made)."""
+    if diff.get("n", 2) < 2:
+        return cell(diff, digits)
+    return f"{cell(diff, digits)} ({verdict(diff, lower_is_better)})"
 
 
 def study_rows(summary: dict) -> list[list[str]]:
@@ -27,9 +39,7 @@ def study_rows(summary: dict) -> list[list[str]]:
         row = [name]
         for key, digits, lower in COLUMNS:
             row.append(cell(entry[key], digits))
-            row.append(
-                "—" if diff is None else f"{cell(diff[key], digits)} ({verdict(diff[key], lower)})"
-            )
+            row.append("—" if diff is None else diff_cell(diff[key], digits, lower))
         rows.append(row)
     return rows
 
@@ -56,7 +66,7 @@ def bound_rows(summary: dict) -> list[list[str]]:
     for name, diff in summary.get("bounds", {}).items():
         row = [name]
         for key, digits, lower in COLUMNS:
-            row.append(f"{cell(diff[key], digits)} ({verdict(diff[key], lower)})")
+            row.append(diff_cell(diff[key], digits, lower))
         rows.append(row)
     return rows
 

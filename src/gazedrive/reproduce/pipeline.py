@@ -15,14 +15,17 @@ Layout of a reproduction folder::
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
+from typing import TextIO
 
 from gazedrive import constants as K
+from gazedrive.errors import GazedriveError
 from gazedrive.io import write_json
 from gazedrive.parallel import require_ray
 from gazedrive.reproduce.scales import Scale, evaluation_sizes
 from gazedrive.reproduce.stages import Stage, run_stages
+
+REPRODUCE_FILE = "reproduce.json"  # written first: it marks a folder as a reproduction
 
 # The runs of one seed, in training order: (folder, task, options, upstream runs): the
 # paper's five, then SalFCN (beyond the paper: the saliency model that beats the mean map).
@@ -190,16 +193,28 @@ def build_stages(scale: Scale, out: Path, ray: str | None = None) -> list[Stage]
     return stages
 
 
+def check_reproduction_folder(out: Path) -> None:
+    """``out`` is new, empty or a reproduction (reproduce.json, written first, says so): the
+    stages would otherwise add data/, runs/ and stages/ to some other folder's files."""
+    if out.exists() and not out.is_dir():
+        raise GazedriveError(f"{out}: exists and is not a folder; choose another --out")
+    if out.is_dir() and not (out / REPRODUCE_FILE).is_file() and any(out.iterdir()):
+        raise GazedriveError(
+            f"{out}: exists and is not a reproduction (no {REPRODUCE_FILE}); choose another --out"
+        )
+
+
 def reproduce(
-    scale: Scale, out: str | Path, stream=sys.stderr, ray: str | None = None
+    scale: Scale, out: str | Path, stream: TextIO | None = None, ray: str | None = None
 ) -> dict[str, dict]:
     """Run every stage not yet complete; return seconds per stage (also in OUT/timings.json).
     ``ray`` (auto, an address or local) runs the simulator stages on a Ray cluster."""
     if ray is not None:
         require_ray()
     out = Path(out)
+    check_reproduction_folder(out)
     out.mkdir(parents=True, exist_ok=True)
-    write_json(out / "reproduce.json", {"scale": scale.to_dict()})
+    write_json(out / REPRODUCE_FILE, {"scale": scale.to_dict()})
     timings = run_stages(build_stages(scale, out, ray), out, stream=stream)
     write_json(out / "timings.json", timings)
     return timings

@@ -42,9 +42,12 @@ def settings_hash(settings: dict) -> str:
     ]
 
 
-def run_stages(stages: list[Stage], out: Path, stream: TextIO = sys.stderr) -> dict[str, dict]:
+def run_stages(stages: list[Stage], out: Path, stream: TextIO | None = None) -> dict[str, dict]:
     """Run (or skip) each stage in order; return {name: {seconds, skipped}} per stage, with a
-    skipped stage's seconds taken from the run that completed it."""
+    skipped stage's seconds taken from the run that completed it. Progress lines go to
+    ``stream``, by default the ``sys.stderr`` of the call (not of the import: a test's or a
+    notebook's replaced stderr must see them)."""
+    stream = sys.stderr if stream is None else stream
     markers = out / "stages"
     markers.mkdir(parents=True, exist_ok=True)
     timings: dict[str, dict] = {}

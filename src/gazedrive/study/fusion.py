@@ -15,19 +15,24 @@ state (:mod:`gazedrive.eval.perfect_gaze`): the perfect-gaze upper bound. The tr
 ones (coverage-loss, gaze-dropout) take the true gaze maps by default, as their papers do,
 and drive from raw frames. ``--rows fusion:map ...`` adds single rows beyond that grid.
 Every run folder, and every run's evaluation, is kept under ``OUT/``, so a killed study
-continues where it stopped; a study rerun with more rows reuses the runs it already has.
+continues where it stopped; a study rerun with more rows or seeds reuses the runs it already
+has, and one with other closed-loop sizes (--tracks, --max-steps) drives its runs again
+without retraining them. A rerun that would train differently (--epochs, --batch-size,
+--no-speed-input, another RUN_DIR) is refused: its runs would not be the ones it asks for.
 """
 
 from __future__ import annotations
 
+import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
-from gazedrive.config import StageConfig
+from gazedrive.config import StageConfig, check_resume_settings
 from gazedrive.data.reader import DatasetReader
+from gazedrive.data.reproduction import require_reproduction
 from gazedrive.errors import GazedriveError
 from gazedrive.eval.closed_loop import evaluate_closed_loop, held_out_seeds, summarise
 from gazedrive.eval.offline import evaluate_run
@@ -35,6 +40,7 @@ from gazedrive.eval.perfect_gaze import policy_for
 from gazedrive.eval.stats import paired_difference, t_interval
 from gazedrive.io import read_json, write_json
 from gazedrive.models.attention import FUSIONS, TRAINING_ONLY_FUSIONS
+from gazedrive.models.run_info import CONFIG_FILE
 from gazedrive.parallel import workers_field
 from gazedrive.report.study_table import study_markdown
 
@@ -48,7 +54,16 @@ MAP_RUNS = {
     "salfcn": ("salfcn", "salfcn"),
 }
 STUDY_FILE = "study.json"
+EVAL_FILE = "study_eval.json"
 METRICS = ("mse", "reward", "lap_fraction", "laps_finished")
+# Settings a resumed study may change: which rows and seeds the table has (a run it already
+# has is reused as it is), the closed-loop sizes (each run's evaluation records its own and
+# is redone when they differ; training does not depend on them) and the worker count.
+RESUME_FREE = ("workers", "seeds", "fusions", "maps", "rows", "training_map", "tracks", "max_steps")
+# What every run of the study was trained with, beyond its variant and seed.
+TRAINING_SETTINGS = ("epochs", "batch_size", "speed_input")
+# The closed-loop sizes a run's study_eval.json was driven with.
+EVAL_SETTINGS = ("tracks", "max_steps")
 
 
 @dataclass(frozen=True)
@@ -179,6 +194,8 @@ def study_fusion(
 
     root, out = Path(root), Path(out)
     data = root / "data"
+    if not (data / "meta" / "info.json").is_file():  # a dataset or a run handed over: say which
+        require_reproduction(root, "study fusion")
     reader = DatasetReader(data)  # fails here, with its file named, on a bad dataset
     test = reader.episode_indices("test")
     if not test:
@@ -187,10 +204,14 @@ def study_fusion(
     rows = variants(config)
     jobs = [(s, v) for s in range(config.seeds) for v in rows]
     results: dict[str, list[dict]] = {v.name: [] for v in rows}
-    write_json(out / "config.json", {"study": "fusion", "root": str(root), **asdict(config)})
+    settings = {"study": "fusion", "root": str(root.absolute()), **asdict(config)}
+    _check_study_folder(out, settings)
+    write_json(out / "config.json", settings)
     for seed, variant in tqdm(jobs, desc="fusion study", unit="run", disable=not progress):
         run = out / f"seed_{seed}" / variant.folder
-        if not (run / "weights.safetensors").is_file():
+        if (run / "weights.safetensors").is_file():
+            _check_trained(run, config)
+        else:
             links = attention_links(root, seed, variant.options["input"])
             options = {**variant.options, **links, "speed_input": config.speed_input}
             train = resolve_config(
@@ -209,12 +230,52 @@ def study_fusion(
     return summary
 
 
+def _check_study_folder(out: Path, settings: dict) -> None:
+    """``out`` is new, empty, or a fusion study of the same RUN_DIR trained the same way."""
+    path = out / "config.json"
+    saved = read_json(path, "a fusion study's config") if path.is_file() else None
+    if saved is None or saved.get("study") != "fusion":
+        if out.is_dir() and any(out.iterdir()):
+            raise GazedriveError(
+                f"{out}: exists and is not a fusion study (no config.json with study "
+                "'fusion'); choose another --out"
+            )
+        return
+    # A study saved before its root was stored absolute holds the name it was given,
+    # relative to the working directory (as train.config.absolute_paths reads such names).
+    same_root = os.path.realpath(saved.get("root", "")) == os.path.realpath(settings["root"])
+    check_resume_settings(
+        path,
+        {**saved, "root": settings["root"] if same_root else saved.get("root")},
+        settings,
+        "fusion study",
+        free=RESUME_FREE,
+    )
+
+
+def _check_trained(run: Path, config: FusionStudyConfig) -> None:
+    """A run kept from an earlier sitting was trained as this study trains (a study resumed
+    with other settings before they were checked may hold runs its config.json denies)."""
+    path = run / CONFIG_FILE
+    saved = read_json(path, "a run's config")
+    wrong = [k for k in TRAINING_SETTINGS if saved.get(k) != getattr(config, k)]
+    if wrong:
+        was = ", ".join(f"{k} {saved.get(k)!r} (the study's {getattr(config, k)!r})" for k in wrong)
+        raise GazedriveError(
+            f"{path}: trained with other settings than the study's: {was}; use the "
+            "original ones or another --out"
+        )
+
+
 def _evaluated(run: Path, reader, test, seeds, config: FusionStudyConfig) -> dict:
-    """A run's offline MSE and closed-loop summary, computed once and kept beside it."""
-    cache = run / "study_eval.json"
-    if cache.is_file():
-        return read_json(cache, "a study evaluation")
-    offline = evaluate_run(run, reader, test)
+    """A run's offline MSE and closed-loop summary, computed once and kept beside it; the
+    closed loop is driven again when the study's tracks or step limit differ from the ones
+    it was driven with (the offline MSE does not depend on them and is kept)."""
+    cache = run / EVAL_FILE
+    kept = read_json(cache, "a study evaluation") if cache.is_file() else {}
+    if kept and all(kept.get(k) == getattr(config, k) for k in EVAL_SETTINGS):
+        return kept
+    offline = {"mean": kept["mse"]} if "mse" in kept else evaluate_run(run, reader, test)
     drives = evaluate_closed_loop(
         policy_for(run),
         seeds,
@@ -231,6 +292,7 @@ def _evaluated(run: Path, reader, test, seeds, config: FusionStudyConfig) -> dic
         "lap_fraction": closed["lap_fraction"],
         "laps_finished": closed["laps_finished"],
         "tracks": closed["tracks"],
+        "max_steps": config.max_steps,
     }
     write_json(cache, row)
     return row

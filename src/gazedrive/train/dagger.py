@@ -42,7 +42,7 @@ from pathlib import Path
 from typing import Any
 
 from gazedrive import constants as K
-from gazedrive.config import StageConfig
+from gazedrive.config import StageConfig, check_resume_settings
 from gazedrive.data.folders import episode_name
 from gazedrive.data.reader import DatasetReader
 from gazedrive.data.writer import rebuild_index
@@ -161,8 +161,15 @@ def dagger(
         require_ray()
     base_run, out = Path(base_run), Path(out)
     base = RunInfo.read(base_run)
-    if base.task != "driver" or not (base_run / WEIGHTS_FILE).is_file():
-        raise GazedriveError(f"{base_run}: not a trained driver run (config task 'driver')")
+    if base.task != "driver":
+        raise GazedriveError(
+            f"{base_run / CONFIG_FILE}: task is {base.task!r}; DAgger needs a trained driver "
+            "run (task 'driver': gazedrive train driver)"
+        )
+    if not (base_run / WEIGHTS_FILE).is_file():
+        raise GazedriveError(
+            f"{base_run}: no {WEIGHTS_FILE}; DAgger needs a trained driver run (train it first)"
+        )
     if not (Path(base.data) / K.META_DIR).is_dir():  # before anything is written to out
         raise GazedriveError(
             f"{base_run / CONFIG_FILE}: field 'data' is {base.data!r}, not a dataset folder from "
@@ -176,7 +183,9 @@ def dagger(
             f"{out}: exists and is not a DAgger run (no dagger.json); choose another --out"
         )
     if state is not None:
-        _check_resume(state_path, state["config"], config)
+        _check_base(state_path, state, base_run)
+        # a resume may change only the worker count (the drives do not depend on it)
+        check_resume_settings(state_path, state["config"], config.to_dict(), "DAgger")
     if state is None:
         state = _start(base_run, out, base, config, progress, ray)
         write_json(state_path, state)
@@ -187,20 +196,16 @@ def dagger(
     return state
 
 
-# Speed settings: a resume may change them (the drives do not depend on them).
-RESUME_FREE = ("workers",)
-
-
-def _check_resume(path: Path, saved: dict, config: DaggerConfig) -> None:
-    now = config.to_dict()
-    changed = sorted(
-        k for k in {*saved, *now} if k not in RESUME_FREE and saved.get(k) != now.get(k)
-    )
-    if changed:
-        was = ", ".join(f"{k} {saved.get(k)!r} (now {now.get(k)!r})" for k in changed)
+def _check_base(path: Path, state: dict, base_run: Path) -> None:
+    """A DAgger folder continues only the base run it started from: its data/ holds that
+    run's episodes and round_00 is that run. Compared as real absolute paths (a folder saved
+    before they were stored absolute holds one relative to the working directory, as
+    train.config.absolute_paths reads it), so another spelling of the same folder resumes."""
+    saved = state.get("base_run")
+    if saved is not None and os.path.realpath(saved) != os.path.realpath(base_run):
         raise GazedriveError(
-            f"{path}: cannot resume with different DAgger settings: {was}; use the original "
-            "ones or another --out"
+            f"{path}: a DAgger run of the base run {saved}, not of {base_run.absolute()}; "
+            "resume it from that base run or choose another --out"
         )
 
 
