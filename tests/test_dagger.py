@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import onnxruntime as ort
@@ -139,13 +140,19 @@ def test_dagger_killed_mid_round_keeps_every_completed_round(speed_driver, tmp_p
     assert len(dagger_episodes(DatasetReader(out / "data"))) == 2
 
 
-def test_dagger_refuses_a_base_run_whose_dataset_is_not_there(speed_driver, tmp_path):
+def copy_run(run: Path, dest: Path, **changes: object) -> dict:
+    """A copy of ``run`` whose config.json has ``changes``; returns the original config."""
     import shutil
 
+    shutil.copytree(run, dest)
+    config = json.loads((dest / "config.json").read_text())
+    (dest / "config.json").write_text(json.dumps({**config, **changes}))
+    return config
+
+
+def test_dagger_refuses_a_base_run_whose_dataset_is_not_there(speed_driver, tmp_path):
     base = tmp_path / "moved"
-    shutil.copytree(speed_driver, base)
-    config = json.loads((base / "config.json").read_text())
-    (base / "config.json").write_text(json.dumps({**config, "data": "runs/old/data"}))
+    copy_run(speed_driver, base, data="runs/old/data")
     with pytest.raises(GazedriveError, match=r"field 'data' is 'runs/old/data'"):
         dagger(base, tmp_path / "out", DaggerConfig(**TINY, workers=1), False)
     assert not (tmp_path / "out").exists()  # nothing half-made
@@ -175,12 +182,8 @@ def test_dagger_resumes_only_from_its_own_base_run(speed_driver, tmp_path, monke
 
 
 def test_dagger_names_the_task_of_a_run_that_is_no_driver(speed_driver, tmp_path):
-    import shutil
-
     base = tmp_path / "roadsal"
-    shutil.copytree(speed_driver, base)
-    config = json.loads((base / "config.json").read_text())
-    (base / "config.json").write_text(json.dumps({**config, "task": "roadsal"}))
+    config = copy_run(speed_driver, base, task="roadsal")
     with pytest.raises(GazedriveError, match=r"task is 'roadsal'; DAgger needs .*task 'driver'"):
         dagger(base, tmp_path / "out", DaggerConfig(**TINY, workers=1), False)
     (base / "config.json").write_text(json.dumps(config))
