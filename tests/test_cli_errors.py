@@ -200,6 +200,7 @@ def test_evaluate_and_report_say_what_they_were_handed_instead_of_a_reproduction
         ("evaluate", run, "a training run, not a reproduction folder"),
         ("evaluate", tmp_path / "nope", "no such folder"),
         ("evaluate", tmp_path / "half", "not a reproduction folder (no runs/)"),
+        ("report", run / "weights.safetensors", "a file, not a folder"),
     ]
     for verb, folder, said in cases:
         assert main([verb, str(folder)]) == 2

@@ -164,7 +164,7 @@ def test_import_eyelink_verb(tiny_dataset, tmp_path, capsys):
     assert main([*argv, "--frame-rect", ",".join(f"{v:g}" for v in RECT), "--eye", "left"]) == 0
     assert stream_episodes(root) == [0, 1]
     assert main([*argv, "--map", "7=1", "--overwrite"]) == 2
-    assert "no recording(s) '7' to map (recordings: '1', '2')" in capsys.readouterr().err
+    assert "no block(s) '7' to map (blocks: '1', '2')" in capsys.readouterr().err
 
 
 def test_two_blocks_mapped_to_one_episode_are_refused(tiny_dataset, tmp_path, capsys):
@@ -173,8 +173,8 @@ def test_two_blocks_mapped_to_one_episode_are_refused(tiny_dataset, tmp_path, ca
     argv = ["gaze", "import-eyelink", str(path), "--episodes", str(root)]
     assert main([*argv, "--map", "1=1", "--map", "2=1"]) == 2
     assert (
-        f"{path}: --map: recordings '1' and '2' both map to episode 1; "
-        "expected one recording per episode"
+        f"{path}: --map: blocks '1' and '2' both map to episode 1; "
+        "expected one block per episode"
     ) in capsys.readouterr().err
     assert not (root / "gaze").exists()
     # Block 1 given as 1 and as "1": one block, two episodes; refused before any reading.

@@ -180,6 +180,16 @@ def test_a_study_resumes_only_with_the_settings_its_runs_were_trained_with(repro
     assert json.loads((run / "study_eval.json").read_text()) == {
         k: v for k, v in now.items() if k != "seed"
     }
+    # An older study's files resume as they are: its config.json holding a setting the study
+    # no longer has, its study_eval.json no max_steps (driven with the config's, not again).
+    eval_file = run / "study_eval.json"
+    row = json.loads(eval_file.read_text())
+    eval_file.write_text(json.dumps({k: v for k, v in row.items() if k != "max_steps"}))
+    older = json.loads((out / "config.json").read_text())
+    (out / "config.json").write_text(json.dumps({**older, "map": "roadsal"}))
+    again = study_fusion(reproduction, out, FusionStudyConfig(**tiny, max_steps=60), False)
+    assert "max_steps" not in json.loads(eval_file.read_text())
+    assert again["table"]["Model1"]["per_seed"][0]["reward"] == now["reward"]
     # A study folder an earlier resume left claiming settings its runs were not trained
     # with is caught at the run.
     claimed = json.loads((out / "config.json").read_text())

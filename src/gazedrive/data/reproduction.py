@@ -24,8 +24,10 @@ def require_reproduction(root: str | Path, verb: str) -> Path:
     missing = [name + "/" for name in ("data", "runs") if not (root / name).is_dir()]
     if root.is_dir() and not missing:
         return root
-    if not root.is_dir():
+    if not root.exists():
         what = "no such folder"
+    elif not root.is_dir():
+        what = "a file, not a folder"
     elif (root / "meta" / "info.json").is_file():
         what = "a dataset, not a reproduction folder"
     elif (root / "weights.safetensors").is_file() or (root / "dagger.json").is_file():

@@ -136,4 +136,4 @@ def import_eyelink(
     path: str | Path, root: str | Path, config: EyeLinkImportConfig, overwrite: bool = False
 ) -> dict[int, Path]:
     """Import every mapped block as an episode's gaze stream; return episode → file."""
-    return attach(read_asc(path, config), path, root, config, SOURCE, overwrite)
+    return attach(read_asc(path, config), path, root, config, SOURCE, overwrite, what="block")

@@ -232,13 +232,16 @@ def attach(
     config: ScreenImportConfig,
     source: str,
     overwrite: bool = False,
+    what: str = "recording",
 ) -> dict[int, Path]:
-    """Write one episode's stream per mapped recording; nothing is written if any fails."""
+    """Write one episode's stream per mapped recording; nothing is written if any fails.
+    ``what`` is what the format calls a recording in messages (EyeLink: block)."""
     path, root = Path(path), Path(root)
     reader = DatasetReader(root)
     height, width = reader.dataset_info.height, reader.dataset_info.width
-    found = by_key(recordings, lambda r: r.key, path, "recording")
-    plan = plan_episodes(list(found), reader.episode_indices(), config.episode_map, path, root)
+    found = by_key(recordings, lambda r: r.key, path, what)
+    episodes = reader.episode_indices()
+    plan = plan_episodes(list(found), episodes, config.episode_map, path, root, what)
     streams = {
         ep: to_stream(found[key], config, (width, height), source) for key, ep in plan.items()
     }

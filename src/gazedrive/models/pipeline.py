@@ -185,7 +185,8 @@ class Pipeline(nn.Module):
     ) -> np.ndarray:
         """numpy uint8 (H, W, 3) or (N, H, W, 3) [+ speed () or (N,)] [+ the true gaze maps
         (96, 96) or (N, 96, 96) in [0, 1], for a gaze driver] → float32 actions (3,) or
-        (N, 3)."""
+        (N, 3). H × W must be the run's frame size (``frame_shape``, its camera's): frames of
+        another camera or size are refused, not resized."""
         batch, single = self.frames_batch(frames)
         out = self(
             batch,

@@ -23,14 +23,13 @@ without retraining them. A rerun that would train differently (--epochs, --batch
 
 from __future__ import annotations
 
-import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
-from gazedrive.config import StageConfig, check_resume_settings
+from gazedrive.config import StageConfig
 from gazedrive.data.reader import DatasetReader
 from gazedrive.data.reproduction import require_reproduction
 from gazedrive.errors import GazedriveError
@@ -40,9 +39,9 @@ from gazedrive.eval.perfect_gaze import policy_for
 from gazedrive.eval.stats import paired_difference, t_interval
 from gazedrive.io import read_json, write_json
 from gazedrive.models.attention import FUSIONS, TRAINING_ONLY_FUSIONS
-from gazedrive.models.run_info import CONFIG_FILE
 from gazedrive.parallel import workers_field
 from gazedrive.report.study_table import study_markdown
+from gazedrive.study.resume import check_study_folder, check_trained_run
 
 BASELINE = "Model1"
 MAP_SOURCES = ("roadsal", "autotasksal", "salfcn", "gaze")
@@ -56,12 +55,6 @@ MAP_RUNS = {
 STUDY_FILE = "study.json"
 EVAL_FILE = "study_eval.json"
 METRICS = ("mse", "reward", "lap_fraction", "laps_finished")
-# Settings a resumed study may change: which rows and seeds the table has (a run it already
-# has is reused as it is), the closed-loop sizes (each run's evaluation records its own and
-# is redone when they differ; training does not depend on them) and the worker count.
-RESUME_FREE = ("workers", "seeds", "fusions", "maps", "rows", "training_map", "tracks", "max_steps")
-# What every run of the study was trained with, beyond its variant and seed.
-TRAINING_SETTINGS = ("epochs", "batch_size", "speed_input")
 # The closed-loop sizes a run's study_eval.json was driven with.
 EVAL_SETTINGS = ("tracks", "max_steps")
 
@@ -205,12 +198,15 @@ def study_fusion(
     jobs = [(s, v) for s in range(config.seeds) for v in rows]
     results: dict[str, list[dict]] = {v.name: [] for v in rows}
     settings = {"study": "fusion", "root": str(root.absolute()), **asdict(config)}
-    _check_study_folder(out, settings)
+    earlier = check_study_folder(out, settings)
     write_json(out / "config.json", settings)
+    # study_eval.json files written before they recorded max_steps were driven with the
+    # earlier config's: read so, an unchanged study does not drive every run again.
+    legacy = {"max_steps": earlier.get("max_steps")}
     for seed, variant in tqdm(jobs, desc="fusion study", unit="run", disable=not progress):
         run = out / f"seed_{seed}" / variant.folder
         if (run / "weights.safetensors").is_file():
-            _check_trained(run, config)
+            check_trained_run(run, settings)
         else:
             links = attention_links(root, seed, variant.options["input"])
             options = {**variant.options, **links, "speed_input": config.speed_input}
@@ -223,57 +219,24 @@ def study_fusion(
                 **options,
             )
             fit(train, run, overwrite=run.exists(), progress=False)
-        results[variant.name].append({"seed": seed, **_evaluated(run, reader, test, seeds, config)})
+        row = _evaluated(run, reader, test, seeds, config, legacy)
+        results[variant.name].append({"seed": seed, **row})
     summary = summarise_study(results, config, rows)
     write_json(out / STUDY_FILE, summary)
     (out / "study.md").write_text(study_markdown(summary))
     return summary
 
 
-def _check_study_folder(out: Path, settings: dict) -> None:
-    """``out`` is new, empty, or a fusion study of the same RUN_DIR trained the same way."""
-    path = out / "config.json"
-    saved = read_json(path, "a fusion study's config") if path.is_file() else None
-    if saved is None or saved.get("study") != "fusion":
-        if out.is_dir() and any(out.iterdir()):
-            raise GazedriveError(
-                f"{out}: exists and is not a fusion study (no config.json with study "
-                "'fusion'); choose another --out"
-            )
-        return
-    # A study saved before its root was stored absolute holds the name it was given,
-    # relative to the working directory (as train.config.absolute_paths reads such names).
-    same_root = os.path.realpath(saved.get("root", "")) == os.path.realpath(settings["root"])
-    check_resume_settings(
-        path,
-        {**saved, "root": settings["root"] if same_root else saved.get("root")},
-        settings,
-        "fusion study",
-        free=RESUME_FREE,
-    )
-
-
-def _check_trained(run: Path, config: FusionStudyConfig) -> None:
-    """A run kept from an earlier sitting was trained as this study trains (a study resumed
-    with other settings before they were checked may hold runs its config.json denies)."""
-    path = run / CONFIG_FILE
-    saved = read_json(path, "a run's config")
-    wrong = [k for k in TRAINING_SETTINGS if saved.get(k) != getattr(config, k)]
-    if wrong:
-        was = ", ".join(f"{k} {saved.get(k)!r} (the study's {getattr(config, k)!r})" for k in wrong)
-        raise GazedriveError(
-            f"{path}: trained with other settings than the study's: {was}; use the "
-            "original ones or another --out"
-        )
-
-
-def _evaluated(run: Path, reader, test, seeds, config: FusionStudyConfig) -> dict:
+def _evaluated(
+    run: Path, reader, test, seeds, config: FusionStudyConfig, legacy: dict | None = None
+) -> dict:
     """A run's offline MSE and closed-loop summary, computed once and kept beside it; the
     closed loop is driven again when the study's tracks or step limit differ from the ones
     it was driven with (the offline MSE does not depend on them and is kept)."""
     cache = run / EVAL_FILE
     kept = read_json(cache, "a study evaluation") if cache.is_file() else {}
-    if kept and all(kept.get(k) == getattr(config, k) for k in EVAL_SETTINGS):
+    driven = {**(legacy or {}), **kept}
+    if kept and all(driven.get(k) == getattr(config, k) for k in EVAL_SETTINGS):
         return kept
     offline = {"mean": kept["mse"]} if "mse" in kept else evaluate_run(run, reader, test)
     drives = evaluate_closed_loop(

@@ -1,0 +1,60 @@
+"""What a fusion study's ``--out`` must hold to be resumed: the same RUN_DIR and training
+settings (``config.json``), and runs trained as it says (each run's own config.json)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from gazedrive.config import check_resume_settings
+from gazedrive.errors import GazedriveError
+from gazedrive.io import read_json
+from gazedrive.models.run_info import CONFIG_FILE
+
+# What every run of the study was trained with, beyond its variant and seed: a resumed study
+# must keep these and its RUN_DIR. The rest may change: which rows and seeds the table has (a
+# run it already has is reused as it is), the closed-loop sizes (each run's evaluation
+# records its own and is redone when they differ) and the worker count. Named as what must
+# match, not what may change, so a setting added or dropped later does not lock old studies.
+TRAINING_SETTINGS = ("epochs", "batch_size", "speed_input")
+MUST_MATCH = ("root", *TRAINING_SETTINGS)
+
+
+def check_study_folder(out: Path, settings: dict) -> dict:
+    """``out`` is new, empty, or a fusion study of the same RUN_DIR trained the same way;
+    returns its saved settings ({} for a new one)."""
+    path = out / "config.json"
+    saved = read_json(path, "a fusion study's config") if path.is_file() else None
+    if saved is None or saved.get("study") != "fusion":
+        if out.is_dir() and any(out.iterdir()):
+            raise GazedriveError(
+                f"{out}: exists and is not a fusion study (no config.json with study "
+                "'fusion'); choose another --out"
+            )
+        return {}
+    # A study saved before its root was stored absolute holds the name it was given,
+    # relative to the working directory (as train.config.absolute_paths reads such names).
+    same_root = os.path.realpath(saved.get("root", "")) == os.path.realpath(settings["root"])
+    before = {**saved, "root": settings["root"] if same_root else saved.get("root")}
+    check_resume_settings(
+        path,
+        {k: before.get(k) for k in MUST_MATCH},
+        {k: settings[k] for k in MUST_MATCH},
+        "fusion study",
+        free=(),
+    )
+    return saved
+
+
+def check_trained_run(run: Path, settings: dict) -> None:
+    """A run kept from an earlier sitting was trained as this study trains (a study resumed
+    with other settings before they were checked may hold runs its config.json denies)."""
+    path = run / CONFIG_FILE
+    saved = read_json(path, "a run's config")
+    wrong = [k for k in TRAINING_SETTINGS if saved.get(k) != settings[k]]
+    if wrong:
+        was = ", ".join(f"{k} {saved.get(k)!r} (the study's {settings[k]!r})" for k in wrong)
+        raise GazedriveError(
+            f"{path}: trained with other settings than the study's: {was}; use the "
+            "original ones or another --out"
+        )
