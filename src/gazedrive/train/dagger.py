@@ -37,12 +37,11 @@ from __future__ import annotations
 
 import os
 import shutil
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from gazedrive import constants as K
-from gazedrive.config import StageConfig, check_resume_settings
+from gazedrive.config import check_resume_settings
 from gazedrive.data.folders import episode_name
 from gazedrive.data.reader import DatasetReader
 from gazedrive.data.writer import rebuild_index
@@ -51,71 +50,12 @@ from gazedrive.io import read_json, write_json
 from gazedrive.models.io import ATTENTION_FILE, WEIGHTS_FILE
 from gazedrive.models.pipeline import RunPolicy
 from gazedrive.models.run_info import CONFIG_FILE, RunInfo
-from gazedrive.parallel import require_ray, workers_field
-from gazedrive.sim.env import ROAD_HALF_WIDTH
+from gazedrive.parallel import require_ray
 from gazedrive.sim.lockstep import DriveSpec, run_groups, summarise
+from gazedrive.train.dagger_config import CURVE_SEED_BASE, DaggerConfig
 
-DAGGER_SEED_BASE = 500_000  # training tracks only: far from collect seeds and held-out 900000+
-CURVE_SEED_BASE = 800_000  # validation tracks for the per-round curve (not the held-out ones)
 EPISODE_BASE = 100_000  # DAgger episodes are numbered from here, round·1000 + drive
-# No car gets farther than this off the centre line: CarRacing's playfield is 2000/6 ≈ 333
-# units from the centre each way, so a larger stop_off_road never ends a drive.
-MAX_OFF_ROAD = 1000.0
 RUN_FILES = (CONFIG_FILE, WEIGHTS_FILE, ATTENTION_FILE, "metrics.jsonl")
-
-
-@dataclass(frozen=True)
-class DaggerConfig(StageConfig):
-    rounds: int = field(default=3, metadata={"help": "DAgger rounds after round 0"})
-    drives_per_round: int = field(
-        default=6, metadata={"help": "fresh training tracks driven per round"}
-    )
-    max_steps: int = field(default=1000, metadata={"help": "step limit of each drive"})
-    beta0: float = field(
-        default=0.5,
-        metadata={"help": "β_i = beta0^i: per-step probability of executing the oracle's action"},
-    )
-    epochs_per_round: int = field(
-        default=1, metadata={"help": "fine-tuning epochs on the aggregated data per round"}
-    )
-    stop_off_road: float = field(
-        default=3 * ROAD_HALF_WIDTH,
-        metadata={"help": "end a drive once the car is this far (world units) off the centre line"},
-    )
-    curve_tracks: int = field(
-        default=2,
-        metadata={"help": "validation tracks (800000+) each round's driver drives alone (0: none)"},
-    )
-    workers: int = workers_field("simulator processes (the drives do not depend on it)")
-    seed: int = field(
-        default=0,
-        metadata={"help": "which DAgger tracks: 500000 + seed·10000 + round·100 + drive (0..39)"},
-    )
-
-    def __post_init__(self) -> None:
-        checks = [
-            (1 <= self.rounds <= 50, f"rounds must be 1..50, got {self.rounds}"),
-            (1 <= self.drives_per_round <= 99, "drives_per_round must be 1..99"),
-            (self.max_steps >= 1, "max_steps must be ≥ 1"),
-            (0.0 <= self.beta0 <= 1.0, f"beta0 must be in [0, 1], got {self.beta0}"),
-            (self.epochs_per_round >= 1, "epochs_per_round must be ≥ 1"),
-            (
-                0 < self.stop_off_road <= MAX_OFF_ROAD,
-                f"stop_off_road must be in (0, {MAX_OFF_ROAD:g}] world units",
-            ),
-            (0 <= self.curve_tracks <= 100, "curve_tracks must be 0..100"),
-            (self.workers >= 1, "workers must be ≥ 1"),
-            (0 <= self.seed < 40, f"seed must be 0..39, got {self.seed}"),
-        ]
-        for ok, message in checks:
-            if not ok:
-                raise ValueError(message)
-
-    def beta(self, round_: int) -> float:
-        return self.beta0**round_
-
-    def track_seed(self, round_: int, drive: int) -> int:
-        return DAGGER_SEED_BASE + self.seed * 10_000 + round_ * 100 + drive
 
 
 def link_dataset(source: Path, target: Path) -> None:
