@@ -217,3 +217,16 @@ def test_per_episode_attention_is_cached_and_equals_a_recomputation(data):
     moved = precompute_attention(net, torch.cat(frames[:2]), 16, ids[:74])
     assert not torch.allclose(moved, first)
     assert torch.equal(moved, torch.cat([precompute_attention(net, f, 16) for f in frames[:2]]))
+
+
+def test_autotasksal_refuses_a_net2_that_is_not_a_raw_frame_driver(
+    data, tmp_path_factory, tmp_path
+):
+    from gazedrive.train.config import resolve_config
+    from gazedrive.train.loop import fit
+
+    model2 = trained("model2", data, tmp_path_factory)  # a RoadSal-fused driver
+    config = resolve_config("autotasksal", str(data), epochs=1, batch_size=32, net2=str(model2))
+    with pytest.raises(GazedriveError, match=r"Net2 is a driver of input 'roadsal'.*--input raw"):
+        fit(config, tmp_path / "net1", progress=False)
+    assert not (tmp_path / "net1").exists()

@@ -31,6 +31,7 @@ from gazedrive.models.autotasksal import AutoTaskSal, Net1
 from gazedrive.models.driver import Driver, normalise_speed
 from gazedrive.models.io import ATTENTION_FILE, WEIGHTS_FILE, load_model, save_model
 from gazedrive.models.roadsal import RoadSal, RoadSalConfig
+from gazedrive.models.run_info import CONFIG_FILE, RunInfo
 from gazedrive.models.salfcn import SalFCN
 from gazedrive.train.config import TrainConfig
 from gazedrive.train.driver_inputs import (
@@ -248,6 +249,15 @@ class AutoTaskSalTask(Task):
         if not isinstance(net2, Driver):
             raise GazedriveError(
                 f"{source / WEIGHTS_FILE}: holds a {type(net2).__name__}; --net2 needs a driver run"
+            )
+        input_kind = RunInfo.read(source).input
+        if input_kind != "raw" or net2.config.frame_channels != 3:
+            # Net1's map multiplies the raw frame Net2 sees; a map-fused driver would get a
+            # frame of the wrong channels (or a second map) and fail deep inside torch.
+            raise GazedriveError(
+                f"{source / CONFIG_FILE}: Net2 is a driver of input {input_kind!r} with "
+                f"{net2.config.frame_channels} channels a frame; --net2 needs a raw-frame "
+                "driver (Model1: gazedrive train driver --input raw)"
             )
         if net2.config.history != 1:
             raise GazedriveError(
