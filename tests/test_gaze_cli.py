@@ -39,6 +39,20 @@ def test_synth_sync_salmaps_on_collected_data(tiny_dataset, tmp_path, capsys):
     # Running synth again without --overwrite is refused with a one-line error, exit 2.
     assert main(["gaze", "synth", str(root), "--no-progress"]) == 2
     assert "--overwrite" in capsys.readouterr().err
+    # A damaged sync file stops salmaps in one line naming it and the column, as check does.
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    synced = next((root / "sync").glob("*/ep_000002.parquet"))
+    table = pq.read_table(synced)
+    bad = table.set_column(table.schema.get_field_index("x"), "x", pa.array(["None"] * 150))
+    pq.write_table(bad, synced)
+    assert main(["salmaps", str(root), "--no-progress", "--sigma", "0.1"]) == 2
+    err = capsys.readouterr().err
+    assert f"{synced}: column 'x' is str; expected float32" in err and err.count("\n") == 1
+    pq.write_table(table.drop(["valid"]), synced)
+    assert main(["salmaps", str(root), "--no-progress", "--sigma", "0.1"]) == 2
+    assert f"{synced}: missing column(s) valid" in capsys.readouterr().err
 
 
 def test_import_ogama_verb(tiny_dataset, tmp_path, capsys):

@@ -131,9 +131,32 @@ def load_sync(root: str | Path, sync_hash: str, episode: int) -> pd.DataFrame:
     if not path.is_file():
         raise GazedriveError(f"{path}: no synced gaze for episode {episode}; run gazedrive sync")
     try:
-        return pq.read_table(path).to_pandas()
-    except (pa.ArrowInvalid, OSError) as exc:
+        table = pq.read_table(path).to_pandas()
+    except (pa.ArrowException, OSError, KeyError, TypeError, ValueError, IndexError) as exc:
+        # also damaged pandas metadata, which surfaces as a KeyError or TypeError
         raise GazedriveError(f"{path}: corrupt sync file ({exc})") from exc
+    _check_columns(table, path)
+    return table
+
+
+SYNC_COLUMNS = ("frame_index", "x", "y", "valid", "n_samples")
+
+
+def _check_columns(table: pd.DataFrame, path: Path) -> None:
+    """The columns every reader of a sync file uses, with their types: checked where it is
+    read, so salmaps or training on a damaged file stop with its name, not deep in numpy."""
+    missing = [c for c in SYNC_COLUMNS if c not in table]
+    if missing:
+        raise GazedriveError(f"{path}: missing column(s) {', '.join(missing)}")
+    if table["valid"].dtype != np.bool_:
+        raise GazedriveError(f"{path}: column 'valid' is {table['valid'].dtype}; expected bool")
+    for column in ("x", "y"):
+        if not pd.api.types.is_float_dtype(table[column]):
+            raise GazedriveError(
+                f"{path}: column {column!r} is {table[column].dtype}; expected float32"
+            )
+        if not np.isfinite(table[column].to_numpy()[table["valid"].to_numpy()]).all():
+            raise GazedriveError(f"{path}: column {column!r} is not finite where 'valid' is set")
 
 
 def sync_folder(root: str | Path, sync_hash: str | None = None) -> Path:
