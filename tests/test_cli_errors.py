@@ -104,6 +104,8 @@ BOUNDARY_CASES = [
     (["export", "{ds}", "--out", "{tmp}/m.onnx", "--tolerance", "1e308"], "in [0, 1]"),
     (["export", "{ds}", "--out", "{tmp}/m1.txt"], "--out must name an .onnx file, got '.txt'"),
     (["view", "{ds}", "--episode", "-1"], "expected a whole number ≥ 0"),
+    (["view", "{ds}", "--out", "{tmp}"], "is a folder; --out names the file to write"),
+    (["view", "{ds}", "--video", "{tmp}"], "is a folder; --video names the file to write"),
     (["drive", "--model", "{ds}", "--episode", "-3"], "expected a whole number ≥ 0"),
     (["drive", "--human", "--out", "{tmp}/h", "--scale", "100000"], "at most 4096"),
     # drive --model: what it would ignore or only refuse after timing backends, refused first

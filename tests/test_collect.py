@@ -189,6 +189,12 @@ def test_killed_collection_keeps_whole_episodes_and_resumes(tmp_path):
     reader = DatasetReader(out)
     assert reader.episode_indices() == list(range(6))
     assert not list(Path(out).rglob(".tmp-*"))
+    # An episode whose frames file is gone is recorded again on resume, the same as before.
+    kept = reader.load_episode(1).frames
+    (out / "frames" / "ep_000001.npz").unlink()
+    argv = ["collect", "--episodes", "6", "--max-steps", "120", "--out", str(out), "--resume"]
+    assert main([*argv, "--no-progress"]) == 0
+    assert np.array_equal(DatasetReader(out).load_episode(1).frames, kept)
 
 
 def test_hood_camera_collection(tmp_path):

@@ -45,8 +45,14 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from gazedrive.errors import GazedriveError
     from gazedrive.report.viewer import build_viewer, episode_video
 
+    for flag, given in (("--out", args.out), ("--video", args.video)):
+        if given and Path(given).is_dir():  # os.replace onto a folder fails after the work
+            raise GazedriveError(f"{given}: is a folder; {flag} names the file to write")
     if args.video:
         video = episode_video(
             args.dataset,

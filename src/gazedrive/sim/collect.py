@@ -194,7 +194,14 @@ def prepare_output(out: Path, config: CollectConfig, resume: bool, overwrite: bo
         probe.unlink()
     except OSError as exc:
         raise GazedriveError(f"{out}: cannot write there ({exc.strerror or exc})") from exc
-    done = set(episode_indices_in(out / K.DATA_DIR, ".parquet")) if resume else set()
+    # An episode is done when both its files are there: one whose frames file is gone (or
+    # never renamed into place) is recorded again, not left half in the dataset.
+    done = (
+        set(episode_indices_in(out / K.DATA_DIR, ".parquet"))
+        & set(episode_indices_in(out / K.FRAMES_DIR, ".npz"))
+        if resume
+        else set()
+    )
     return [i for i in range(config.episodes) if i not in done]
 
 
