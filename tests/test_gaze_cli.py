@@ -129,3 +129,22 @@ def test_a_map_key_given_twice_or_malformed_is_refused_before_reading(
     err = capsys.readouterr().err
     assert said in err and err.count("\n") == 1, err
     assert not any(tmp_path.iterdir())
+
+
+def test_synth_refuses_to_mix_settings_under_one_gaze_config(tiny_dataset, tmp_path, capsys):
+    root = tmp_path / "ds"
+    shutil.copytree(tiny_dataset.root, root)
+    assert main(["gaze", "synth", str(root), "--episodes", "0,4", "--no-progress"]) == 0
+    config = (root / "gaze" / "config.json").read_text()
+    # Other settings for episode 1 would leave config.json describing only some streams.
+    argv = ["gaze", "synth", str(root), "--episodes", "1", "--seed", "5", "--no-progress"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "episode(s) 0, 4 hold gaze of another source or settings" in err, err
+    assert (root / "gaze" / "config.json").read_text() == config
+    assert stream_episodes(root) == [0, 4]
+    # The same settings add episode 1; every episode with --overwrite may change them.
+    assert main(["gaze", "synth", str(root), "--episodes", "1", "--no-progress"]) == 0
+    assert main(["gaze", "synth", str(root), "--seed", "5", "--overwrite", "--no-progress"]) == 0
+    assert '"seed": 5' in (root / "gaze" / "config.json").read_text()
+

@@ -38,7 +38,7 @@ from gazedrive.errors import GazedriveError
 from gazedrive.gaze.ogama_read import read_recordings
 from gazedrive.gaze.ogama_recording import OgamaRecording
 from gazedrive.gaze.screen_import import by_key, check_frame_rect, plan_episodes, to_frame
-from gazedrive.gaze.stream import GazeStream, refuse_existing, write_stream
+from gazedrive.gaze.stream import GazeStream, refuse_existing, refuse_mixed_sources, write_stream
 
 __all__ = ["OgamaImportConfig", "import_ogama", "read_recordings", "to_stream"]
 
@@ -173,6 +173,7 @@ def import_ogama(
         for trial, ep in plan.items()
     }
     refuse_existing(root, list(streams), overwrite)
+    refuse_mixed_sources(root, list(streams), config)
     written = {ep: write_stream(root, ep, s) for ep, s in streams.items()}
     config.save(Path(root) / K.GAZE_DIR / "config.json")
     return written

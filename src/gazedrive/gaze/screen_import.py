@@ -30,7 +30,7 @@ from gazedrive.config import StageConfig
 from gazedrive.data.reader import DatasetReader
 from gazedrive.errors import GazedriveError
 from gazedrive.gaze.ogama_read import SQLITE_MAGIC
-from gazedrive.gaze.stream import GazeStream, refuse_existing, write_stream
+from gazedrive.gaze.stream import GazeStream, refuse_existing, refuse_mixed_sources, write_stream
 from gazedrive.gaze.tobii import fit_rect
 
 MAX_SCREEN_PX = 100_000  # no screen is wider; also bounds gaze positions (as OGAMA's MAX_PX)
@@ -246,6 +246,7 @@ def attach(
         ep: to_stream(found[key], config, (width, height), source) for key, ep in plan.items()
     }
     refuse_existing(root, list(streams), overwrite)
+    refuse_mixed_sources(root, list(streams), config)
     written = {ep: write_stream(root, ep, s) for ep, s in streams.items()}
     config.save(root / K.GAZE_DIR / "config.json")
     return written

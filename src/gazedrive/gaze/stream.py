@@ -242,3 +242,25 @@ def refuse_existing(root: str | Path, episodes: list[int], overwrite: bool) -> N
             f"{Path(root) / K.GAZE_DIR}: gaze streams already exist for episode(s) "
             f"{', '.join(map(str, taken))}; pass --overwrite to replace them"
         )
+
+
+def refuse_mixed_sources(root: str | Path, episodes: list[int], config: Any) -> None:
+    """Stop before writing if ``gaze/config.json`` would describe only some streams: other
+    episodes hold streams of another source or settings than ``config`` (a StageConfig),
+    and the file keeps one config for all (the perfect-gaze bound rebuilds gaze from it)."""
+    path = Path(root) / K.GAZE_DIR / "config.json"
+    others = [i for i in stream_episodes(root) if i not in set(episodes)]
+    if not others or not path.is_file():
+        return
+    try:
+        saved = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        saved = None
+    now = json.loads(json.dumps({"config": type(config).__name__, **config.to_dict()}))
+    if saved != now:
+        shown = ", ".join(map(str, others[:5])) + (", ..." if len(others) > 5 else "")
+        raise GazedriveError(
+            f"{path}: episode(s) {shown} hold gaze of another source or settings; writing "
+            f"episode(s) {', '.join(map(str, episodes))} with these would mix them under one "
+            "config; use the same source and settings, or write every episode with --overwrite"
+        )

@@ -73,7 +73,13 @@ from gazedrive import constants as K
 from gazedrive.data.reader import DatasetReader
 from gazedrive.errors import GazedriveError
 from gazedrive.gaze.road_view import KINDS
-from gazedrive.gaze.stream import GazeStream, refuse_existing, stream_path, write_stream
+from gazedrive.gaze.stream import (
+    GazeStream,
+    refuse_existing,
+    refuse_mixed_sources,
+    stream_path,
+    write_stream,
+)
 from gazedrive.gaze.synth_config import SynthGazeConfig
 from gazedrive.gaze.synth_eye import draw_fixations, min_jerk, road_view, sample_positions
 from gazedrive.sim.base import Camera
@@ -180,6 +186,7 @@ def synth_dataset(
     if not chosen:
         raise GazedriveError(f"{root}: the dataset has no episodes; run gazedrive collect first")
     refuse_existing(root, chosen, overwrite)
+    refuse_mixed_sources(root, chosen, config)
     camera = camera or camera_for(reader.dataset_info)
     streams: dict[int, GazeStream] = {}
     for i in tqdm(chosen, desc="gaze synth", unit="ep", disable=not progress):
