@@ -33,6 +33,13 @@ def test_train_on_a_missing_dataset_creates_no_run_folder(tmp_path, capsys):
     assert not out.exists()
 
 
+def test_train_resume_of_a_folder_without_a_run_says_so(tmp_path, capsys):
+    out = tmp_path / "no_run"
+    assert main(["train", "driver", "--out", str(out), "--resume"]) == 2
+    assert f"{out / 'config.json'}: no run to resume there" in capsys.readouterr().err
+    assert not out.exists()
+
+
 def test_a_run_config_that_is_not_an_object_is_named(tmp_path, capsys):
     run = tmp_path / "run"
     run.mkdir()

@@ -195,6 +195,10 @@ def test_killed_collection_keeps_whole_episodes_and_resumes(tmp_path):
     argv = ["collect", "--episodes", "6", "--max-steps", "120", "--out", str(out), "--resume"]
     assert main([*argv, "--no-progress"]) == 0
     assert np.array_equal(DatasetReader(out).load_episode(1).frames, kept)
+    # A resume asking for fewer episodes keeps the six, and info.json still counts them.
+    argv[2] = "3"
+    assert main([*argv, "--no-progress"]) == 0
+    assert DatasetReader(out).dataset_info.collect["episodes"] == 6
 
 
 def test_hood_camera_collection(tmp_path):

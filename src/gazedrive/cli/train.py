@@ -83,6 +83,11 @@ def run(args: argparse.Namespace) -> int:
     if args.resume and (Path(args.out) / CONFIG_FILE).is_file():
         given = {**_saved_options(Path(args.out) / CONFIG_FILE), **given}
     if not given.get("data"):
+        if args.resume:  # --resume alone reads everything from the run it continues
+            raise GazedriveError(
+                f"{Path(args.out) / CONFIG_FILE}: no run to resume there; start one with "
+                "--data DIR (a dataset folder from `gazedrive collect`)"
+            )
         raise GazedriveError("--data DIR is required (a dataset folder from `gazedrive collect`)")
     data = given.pop("data")
     ctx = distributed.init()

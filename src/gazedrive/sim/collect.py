@@ -6,7 +6,7 @@ import contextlib
 import math
 import shutil
 import signal
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -266,8 +266,14 @@ def collect(
     jobs = [(config.to_dict(), str(out), i) for i in todo]
     bar = tqdm(total=len(jobs), desc="collect", unit="ep", disable=not progress)
     committed = False
+    recorded = config
+    if resume and (out / K.META_DIR / K.INFO_FILE).is_file():
+        # A resume asking for fewer episodes than the dataset holds keeps them all: info.json
+        # must still count them (prepare_output checked everything else matches).
+        before = int(DatasetInfo.read(out).collect.get("episodes", 0))
+        recorded = replace(config, episodes=max(config.episodes, before))
     try:
-        DatasetWriter(out, dataset_info(config))
+        DatasetWriter(out, dataset_info(recorded))
         for result in executor.map(_collect_one, jobs):
             _update(bar, result)
         committed = True
