@@ -31,7 +31,6 @@ from gazedrive.models.autotasksal import AutoTaskSal, Net1
 from gazedrive.models.driver import Driver, normalise_speed
 from gazedrive.models.io import ATTENTION_FILE, WEIGHTS_FILE, load_model, save_model
 from gazedrive.models.roadsal import RoadSal, RoadSalConfig
-from gazedrive.models.run_info import CONFIG_FILE, RunInfo
 from gazedrive.models.salfcn import SalFCN
 from gazedrive.train.config import TrainConfig
 from gazedrive.train.driver_inputs import (
@@ -40,6 +39,7 @@ from gazedrive.train.driver_inputs import (
     driver_input,
     precompute_attention,
 )
+from gazedrive.train.net2 import load_net2
 
 
 def model_input(frames: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
@@ -244,26 +244,7 @@ class DriverTask(Task):
 class AutoTaskSalTask(Task):
     def __init__(self, config: TrainConfig, progress: bool = False) -> None:
         self._load_driving_splits(config, progress)
-        source = Path(config.net2)
-        net2 = load_model(source / WEIGHTS_FILE)
-        if not isinstance(net2, Driver):
-            raise GazedriveError(
-                f"{source / WEIGHTS_FILE}: holds a {type(net2).__name__}; --net2 needs a driver run"
-            )
-        input_kind = RunInfo.read(source).input
-        if input_kind != "raw" or net2.config.frame_channels != 3:
-            # Net1's map multiplies the raw frame Net2 sees; a map-fused driver would get a
-            # frame of the wrong channels (or a second map) and fail deep inside torch.
-            raise GazedriveError(
-                f"{source / CONFIG_FILE}: Net2 is a driver of input {input_kind!r} with "
-                f"{net2.config.frame_channels} channels a frame; --net2 needs a raw-frame "
-                "driver (Model1: gazedrive train driver --input raw)"
-            )
-        if net2.config.history != 1:
-            raise GazedriveError(
-                f"{source / WEIGHTS_FILE}: Net2 sees {net2.config.history} stacked frames; "
-                "AutoTaskSal's Net1 makes one map per frame, so --net2 needs a one-frame driver"
-            )
+        net2 = load_net2(Path(config.net2))
         torch.manual_seed(config.seed)
         self.module = AutoTaskSal(Net1(), net2)
         self.saved = self.module.net1
