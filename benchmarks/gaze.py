@@ -23,16 +23,16 @@ from pathlib import Path
 
 import numpy as np
 
-from gazedrive.gaze.debias import (
+from gazedrive.gaze.maps.central_bias import (
     central_bias_crops,
     central_mask,
     corner_boxes,
     crop_resize,
     transform_points,
 )
-from gazedrive.gaze.saliency import SaliencyConfig, gaussian_maps
-from gazedrive.gaze.sync_config import SyncConfig
-from gazedrive.gaze.sync_points import sync_points
+from gazedrive.gaze.maps.saliency import SaliencyConfig, gaussian_maps
+from gazedrive.gaze.sync.config import SyncConfig
+from gazedrive.gaze.sync.points import sync_points
 from gazedrive.io import atomic_write
 
 H = W = 96

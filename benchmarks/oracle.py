@@ -1,6 +1,6 @@
 """Oracle quality: reward and lap completion of the path follower on track seeds 0–7.
 
-    python benchmarks/oracle.py [--seeds 8]
+python benchmarks/oracle.py [--seeds 8]
 """
 
 from __future__ import annotations
@@ -34,7 +34,9 @@ def main() -> None:
     with mp.get_context("spawn").Pool(2) as pool:
         results = pool.map(drive, range(args.seeds))
     for seed, total, lap, steps in results:
-        print(f"seed {seed}: return {total:6.1f}  lap {'finished' if lap else 'NOT finished'}  {steps} steps")
+        print(
+            f"seed {seed}: return {total:6.1f}  lap {'finished' if lap else 'NOT finished'}  {steps} steps"
+        )
     returns = np.array([r[1] for r in results])
     laps = sum(r[2] for r in results)
     print(f"mean return {returns.mean():.1f} (min {returns.min():.1f}), laps {laps}/{len(results)}")

@@ -192,7 +192,9 @@ def test_an_unknown_option_is_reported_with_the_verbs_usage(capsys):
     assert "usage: gazedrive collect" in err and "unrecognized arguments: --bogus 1" in err
     with pytest.raises(SystemExit):
         main(["train", "driver", "--out", "x", "--bogus"])
-    assert "gazedrive train driver: error: unrecognized arguments: --bogus" in capsys.readouterr().err
+    assert (
+        "gazedrive train driver: error: unrecognized arguments: --bogus" in capsys.readouterr().err
+    )
 
 
 def test_evaluate_and_report_say_what_they_were_handed_instead_of_a_reproduction(

@@ -186,8 +186,8 @@ def verb_help(capsys, *verb: str) -> str:
 def verb_configs():
     from gazedrive.cli import evaluate, salmaps, sync, train
     from gazedrive.eval.evaluate import EvaluateConfig
-    from gazedrive.gaze.saliency import SaliencyConfig
-    from gazedrive.gaze.sync import SyncConfig
+    from gazedrive.gaze.maps.saliency import SaliencyConfig
+    from gazedrive.gaze.sync.dataset import SyncConfig
     from gazedrive.sim.collect import CollectConfig
     from gazedrive.train.config import TrainConfig
     from gazedrive.train.defaults import TASKS

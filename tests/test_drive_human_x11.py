@@ -21,8 +21,8 @@ import pytest
 import gazedrive
 from gazedrive.data.info import DatasetInfo
 from gazedrive.data.reader import DatasetReader
-from gazedrive.gaze.mouse import ORACLE_COLUMNS
-from gazedrive.gaze.mouse_view import STRIP_PX
+from gazedrive.gaze.live.mouse import ORACLE_COLUMNS
+from gazedrive.gaze.live.window import STRIP_PX
 from gazedrive.gaze.stream import read_stream
 from gazedrive.sim.view import CameraView
 

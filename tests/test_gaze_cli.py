@@ -102,7 +102,7 @@ def test_drive_has_human_as_one_mode():
     parser = build_parser()
     args = parser.parse_args(["drive", "--human", "--out", "x"])
     assert args.human and args.scale is None  # chosen from the frame size when driving
-    from gazedrive.gaze.mouse_view import default_scale
+    from gazedrive.gaze.live.window import default_scale
 
     assert default_scale(96) == 6  # a 576-px view of 96-px frames
     with pytest.raises(SystemExit):
@@ -147,4 +147,3 @@ def test_synth_refuses_to_mix_settings_under_one_gaze_config(tiny_dataset, tmp_p
     assert main(["gaze", "synth", str(root), "--episodes", "1", "--no-progress"]) == 0
     assert main(["gaze", "synth", str(root), "--seed", "5", "--overwrite", "--no-progress"]) == 0
     assert '"seed": 5' in (root / "gaze" / "config.json").read_text()
-

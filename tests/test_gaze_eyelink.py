@@ -15,10 +15,10 @@ from fixtures.properties import check_damaged, read_or_refused, stream_or_refuse
 from gazedrive.cli import main
 from gazedrive.data.reader import DatasetReader
 from gazedrive.errors import GazedriveError
-from gazedrive.gaze.eyelink import EyeLinkImportConfig, import_eyelink, read_asc
-from gazedrive.gaze.screen_import import to_stream
+from gazedrive.gaze.formats.eyelink import EyeLinkImportConfig, import_eyelink, read_asc
+from gazedrive.gaze.formats.screen import to_stream
 from gazedrive.gaze.stream import read_stream, stream_episodes
-from gazedrive.gaze.sync import SyncConfig, load_sync, sync_dataset
+from gazedrive.gaze.sync.dataset import SyncConfig, load_sync, sync_dataset
 
 GAZE_FRAME = (40.0, 30.0)
 GAZE_SCREEN = (432 + 40 * 11, 12 + 30 * 11)  # a 96-px frame shown 11x centred on 1920 x 1080
@@ -173,8 +173,7 @@ def test_two_blocks_mapped_to_one_episode_are_refused(tiny_dataset, tmp_path, ca
     argv = ["gaze", "import-eyelink", str(path), "--episodes", str(root)]
     assert main([*argv, "--map", "1=1", "--map", "2=1"]) == 2
     assert (
-        f"{path}: --map: blocks '1' and '2' both map to episode 1; "
-        "expected one block per episode"
+        f"{path}: --map: blocks '1' and '2' both map to episode 1; expected one block per episode"
     ) in capsys.readouterr().err
     assert not (root / "gaze").exists()
     # Block 1 given as 1 and as "1": one block, two episodes; refused before any reading.

@@ -10,8 +10,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from gazedrive.errors import GazedriveError
-from gazedrive.gaze.ogama_recording import choose_subject
-from gazedrive.gaze.screen_import import by_key, plan_episodes
+from gazedrive.gaze.formats.screen import by_key, choose_subject, plan_episodes
 
 FILE, ROOT = Path("export.tsv"), Path("ds")
 FAST = settings(

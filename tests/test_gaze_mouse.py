@@ -10,11 +10,15 @@ import pytest
 from gazedrive.cli import main
 from gazedrive.data.reader import DatasetReader
 from gazedrive.errors import GazedriveError
-from gazedrive.gaze.mouse import ORACLE_COLUMNS, drive_human, record_human_episode
-from gazedrive.gaze.mouse_stream import mouse_stream
-from gazedrive.gaze.mouse_view import STRIP_PX, HumanView
+from gazedrive.gaze.live.mouse import (
+    ORACLE_COLUMNS,
+    drive_human,
+    mouse_stream,
+    record_human_episode,
+)
+from gazedrive.gaze.live.window import STRIP_PX, HumanView
 from gazedrive.gaze.stream import read_stream
-from gazedrive.gaze.sync import SyncConfig, load_sync, sync_dataset
+from gazedrive.gaze.sync.dataset import SyncConfig, load_sync, sync_dataset
 from gazedrive.sim.env import CarRacingSimulator
 
 SCALE = 4

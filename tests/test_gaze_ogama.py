@@ -22,10 +22,10 @@ from fixtures.ogama import (
 from gazedrive.cli import main
 from gazedrive.data.salmaps import SalmapsReader
 from gazedrive.errors import GazedriveError
-from gazedrive.gaze.ogama import OgamaImportConfig, import_ogama, read_recordings, to_stream
-from gazedrive.gaze.saliency import SaliencyConfig, salmaps_dataset
+from gazedrive.gaze.formats.ogama import OgamaImportConfig, import_ogama, read_recordings, to_stream
+from gazedrive.gaze.maps.saliency import SaliencyConfig, salmaps_dataset
 from gazedrive.gaze.stream import read_stream
-from gazedrive.gaze.sync import SyncConfig, load_sync, sync_dataset
+from gazedrive.gaze.sync.dataset import SyncConfig, load_sync, sync_dataset
 
 CONFIG = OgamaImportConfig(frame_rect=RECT)
 
@@ -150,8 +150,8 @@ def test_empty_file_and_missing_markers_and_subjects(tiny_dataset, tmp_path):
         import_ogama(empty, root, CONFIG)
     no_keys = tmp_path / "nokeys.txt"
     write_text(no_keys, [trial_data()])
-    with pytest.raises(GazedriveError, match=r"no key press of F9 \(start\)"):
-        import_ogama(no_keys, root, OgamaImportConfig(frame_rect=RECT, marker_keys={"start": "F9"}))
+    with pytest.raises(GazedriveError, match=r"no event 'F9' \(start\).*--marker-key"):
+        import_ogama(no_keys, root, OgamaImportConfig(frame_rect=RECT, markers={"start": "F9"}))
     both = tmp_path / "both.txt"
     write_text(both, [trial_data()])
     with both.open("a") as fh:
@@ -349,7 +349,7 @@ def test_two_trials_mapped_to_one_episode_are_refused(tiny_dataset, tmp_path, ca
     argv = ["gaze", "import-ogama", str(export), "--episodes", str(root), "--frame-rect", rect]
     assert main([*argv, "--map", "1=0", "--map", "2=0"]) == 2
     assert (
-        f"{export}: --map: trials 1 and 2 both map to episode 0; expected one trial per episode"
+        f"{export}: --map: trials '1' and '2' both map to episode 0; expected one trial per episode"
         in capsys.readouterr().err
     )
     assert _no_output(root)

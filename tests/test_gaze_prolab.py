@@ -15,10 +15,10 @@ from hypothesis import strategies as st
 from fixtures.properties import check_damaged, read_or_refused, stream_or_refused
 from gazedrive.cli import main
 from gazedrive.errors import GazedriveError
-from gazedrive.gaze.screen_import import to_stream
+from gazedrive.gaze.formats.prolab import ProLabImportConfig, import_prolab, read_prolab
+from gazedrive.gaze.formats.screen import to_stream
 from gazedrive.gaze.stream import read_stream, stream_episodes
-from gazedrive.gaze.sync import SyncConfig, load_sync, sync_dataset
-from gazedrive.gaze.tobii_prolab import ProLabImportConfig, import_prolab, read_prolab
+from gazedrive.gaze.sync.dataset import SyncConfig, load_sync, sync_dataset
 
 # The columns of a Pro Lab "Data export" (.tsv) with units in the header, in Pro Lab's order.
 COLUMNS = [
@@ -147,7 +147,9 @@ def test_bom_utf16_decimal_comma_and_ms_give_the_same_samples(tmp_path, encoding
     (rec,) = read_prolab(path, CONFIG)
     np.testing.assert_allclose(rec.t, base.t, atol=1e-9)
     np.testing.assert_array_equal(rec.gaze, base.gaze)
-    assert [e[:2] for e in rec.events] == pytest.approx([e[:2] for e in base.events])
+    # Texts exactly, times to float precision (pytest.approx takes flat sequences only).
+    assert [e[1] for e in rec.events] == [e[1] for e in base.events]
+    assert [e[0] for e in rec.events] == pytest.approx([e[0] for e in base.events])
 
 
 def _dataset(tiny_dataset, tmp_path) -> Path:

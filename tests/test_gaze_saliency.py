@@ -9,14 +9,14 @@ import pytest
 
 from gazedrive.data.salmaps import SalmapsReader
 from gazedrive.errors import GazedriveError
-from gazedrive.gaze.debias import (
+from gazedrive.gaze.maps.central_bias import (
     central_bias_crops,
     central_mask,
     corner_boxes,
     crop_resize,
     transform_points,
 )
-from gazedrive.gaze.saliency import (
+from gazedrive.gaze.maps.saliency import (
     SaliencyConfig,
     episode_maps,
     gaussian_maps,

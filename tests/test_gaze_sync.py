@@ -11,8 +11,8 @@ import pytest
 
 from gazedrive.errors import GazedriveError
 from gazedrive.gaze.stream import GazeStream, write_stream
-from gazedrive.gaze.sync import SyncConfig, sync_dataset, sync_dir, sync_episode
-from gazedrive.gaze.sync_clock import fit_clock
+from gazedrive.gaze.sync.clock import fit_clock
+from gazedrive.gaze.sync.dataset import SyncConfig, sync_dataset, sync_dir, sync_episode
 
 W = H = 96
 

@@ -11,8 +11,8 @@ import pytest
 from gazedrive.data.info import DatasetInfo
 from gazedrive.errors import GazedriveError
 from gazedrive.gaze.stream import read_stream
-from gazedrive.gaze.sync_clock import fit_clock
-from gazedrive.gaze.synthetic import SynthGazeConfig, synth_dataset, synthesize
+from gazedrive.gaze.sync.clock import fit_clock
+from gazedrive.gaze.synth.episodes import SynthGazeConfig, synth_dataset, synthesize
 from gazedrive.sim.camera import FULL_ZOOM, TopDownCamera
 from gazedrive.sim.view import camera_for
 
@@ -73,7 +73,12 @@ def ivt_fixations(t, x, y, valid, px_per_degree):
 def long_drive(tiny_dataset):
     table, meta = drive_along(tiny_dataset.load_track(2), speed=40.0, seconds=90.0)
     stream, events = synthesize(
-        table, tiny_dataset.load_track(2), meta, camera_for(tiny_dataset.dataset_info), CONFIG, episode=2
+        table,
+        tiny_dataset.load_track(2),
+        meta,
+        camera_for(tiny_dataset.dataset_info),
+        CONFIG,
+        episode=2,
     )
     return stream, events
 
@@ -170,7 +175,9 @@ def test_the_camera_is_a_parameter(tiny_dataset):
     with pytest.raises(GazedriveError, match="field 'camera' is fisheye"):
         DatasetInfo("CarRacing-v3", 50.0, (96, 96, 3), "fisheye", {"kind": "fisheye"}, 12)
     hood = camera_for(
-        DatasetInfo("CarRacing-v3", 50.0, (64, 64, 3), "hood", {"kind": "hood", "pitch_deg": 8.0}, 0)
+        DatasetInfo(
+            "CarRacing-v3", 50.0, (64, 64, 3), "hood", {"kind": "hood", "pitch_deg": 8.0}, 0
+        )
     )
     assert (hood.width, hood.pitch_deg, hood.hud_rows) == (64, 8.0, 0)
 

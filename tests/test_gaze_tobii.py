@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 from gazedrive.errors import GazedriveError
+from gazedrive.gaze.formats.screen import fit_rect
+from gazedrive.gaze.live.tobii import TobiiRecorder, load_sdk, record_tobii
 from gazedrive.gaze.stream import read_stream
-from gazedrive.gaze.sync import SyncConfig, load_sync, sync_dataset
-from gazedrive.gaze.tobii import TobiiRecorder, fit_rect, load_sdk, record_tobii
+from gazedrive.gaze.sync.dataset import SyncConfig, load_sync, sync_dataset
 
 GAZE = "eyetracker_gaze_data"
 NAN = (math.nan, math.nan)

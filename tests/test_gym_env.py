@@ -16,9 +16,9 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import gazedrive
-from gazedrive.gaze.online import make_env
-from gazedrive.gaze.road_view import KINDS
-from gazedrive.gaze.synthetic import SynthGazeConfig, synthesize
+from gazedrive.gaze.synth.episodes import SynthGazeConfig, synthesize
+from gazedrive.gaze.synth.online import make_env
+from gazedrive.gaze.synth.road import KINDS
 from gazedrive.sim.base import CarState
 from gazedrive.sim.camera import TopDownCamera
 from gazedrive.sim.collect import CollectConfig, record_episode

@@ -23,9 +23,9 @@ from gazedrive.eval.perfect_gaze import (
     policy_for,
     true_maps,
 )
-from gazedrive.gaze.saliency import SaliencyConfig, salmaps_dataset
-from gazedrive.gaze.sync import SyncConfig, sync_dataset
-from gazedrive.gaze.synthetic import SynthGazeConfig, synth_dataset
+from gazedrive.gaze.maps.saliency import SaliencyConfig, salmaps_dataset
+from gazedrive.gaze.sync.dataset import SyncConfig, sync_dataset
+from gazedrive.gaze.synth.episodes import SynthGazeConfig, synth_dataset
 from gazedrive.models.export import export_onnx
 from gazedrive.models.pipeline import Pipeline, RunPolicy
 from gazedrive.models.run_info import RunInfo

@@ -18,9 +18,9 @@ from gazedrive.cli import build_parser
 from gazedrive.cli.options import config_from_args, given_options
 from gazedrive.errors import GazedriveError
 from gazedrive.eval.evaluate import EvaluateConfig
-from gazedrive.gaze.saliency import SaliencyConfig
-from gazedrive.gaze.sync import SyncConfig
-from gazedrive.gaze.synthetic import SynthGazeConfig
+from gazedrive.gaze.maps.saliency import SaliencyConfig
+from gazedrive.gaze.sync.dataset import SyncConfig
+from gazedrive.gaze.synth.episodes import SynthGazeConfig
 from gazedrive.sim.collect import CollectConfig
 from gazedrive.study.fusion import FusionStudyConfig
 from gazedrive.train.config import TrainConfig, resolve_config

@@ -16,9 +16,9 @@ from hypothesis import strategies as st
 
 from fixtures.ogama import COLUMNS, check_file
 from fixtures.properties import check_damaged
-from gazedrive.gaze.ogama import read_recordings
-from gazedrive.gaze.ogama_numbers import MAX_PX
-from gazedrive.gaze.ogama_read import SQLITE_MAGIC
+from gazedrive.gaze.formats.ogama import read_recordings
+from gazedrive.gaze.formats.ogama.numbers import MAX_PX
+from gazedrive.gaze.formats.screen import SQLITE_MAGIC
 
 FAST = settings(
     max_examples=200,

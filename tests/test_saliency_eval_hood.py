@@ -15,9 +15,9 @@ from gazedrive.data.salmaps import SalmapsReader
 from gazedrive.eval import saliency_eval as S
 from gazedrive.eval.evaluate import EvaluateConfig, saliency
 from gazedrive.eval.salmetrics import METRICS
-from gazedrive.gaze.saliency import SaliencyConfig, salmaps_dataset
-from gazedrive.gaze.sync import SyncConfig, sync_dataset
-from gazedrive.gaze.synthetic import SynthGazeConfig, synth_dataset
+from gazedrive.gaze.maps.saliency import SaliencyConfig, salmaps_dataset
+from gazedrive.gaze.sync.dataset import SyncConfig, sync_dataset
+from gazedrive.gaze.synth.episodes import SynthGazeConfig, synth_dataset
 from gazedrive.models.io import WEIGHTS_FILE, build_model, save_model
 
 SIDE = 64

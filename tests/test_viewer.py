@@ -23,7 +23,7 @@ from PIL import Image
 
 from gazedrive.cli import main
 from gazedrive.data.salmaps import SalmapsReader
-from gazedrive.gaze.sync import latest_sync, load_sync
+from gazedrive.gaze.sync.dataset import latest_sync, load_sync
 from gazedrive.report.build import build_report
 
 CHROMIUM = Path("/usr/bin/chromium")

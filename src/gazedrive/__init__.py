@@ -20,7 +20,7 @@ from typing import Any
 
 __version__ = "0.1.0"
 
-ENV_ENTRY_POINT = "gazedrive.gaze.online:make_env"
+ENV_ENTRY_POINT = "gazedrive.gaze.synth.online:make_env"
 ENV_IDS = {"gazedrive/CarRacingHood-v0": "hood", "gazedrive/CarRacingTop-v0": "top"}
 
 

@@ -179,7 +179,7 @@ def check_sync(root: Path, lengths: dict[int, int], problems: Problems) -> None:
 
 
 def _check_sync_file(path: Path, lengths: dict[int, int]) -> None:
-    from gazedrive.gaze.sync import load_sync
+    from gazedrive.gaze.sync.dataset import load_sync
 
     index = episode_index(path)
     table = load_sync(path.parent.parent.parent, path.parent.name, index)  # columns checked

@@ -158,8 +158,8 @@ def run_model(args: argparse.Namespace) -> int:
 
 def run_human(args: argparse.Namespace) -> int:
     from gazedrive.errors import GazedriveError
-    from gazedrive.gaze.mouse import open_window, record_human_episode
-    from gazedrive.gaze.mouse_view import HumanView, default_scale
+    from gazedrive.gaze.live.mouse import open_window, record_human_episode
+    from gazedrive.gaze.live.window import HumanView, default_scale
 
     if not args.out:
         raise GazedriveError("--human needs --out DIR, the dataset to write the drive into")

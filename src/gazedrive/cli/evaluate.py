@@ -78,4 +78,3 @@ def _reproduction_sizes(root: Path) -> dict[str, int]:
     if not isinstance(scale, dict):
         raise GazedriveError(f"{path}: field 'scale' is missing; expected the scale's settings")
     return evaluation_sizes(scale)
-

@@ -13,7 +13,7 @@ from gazedrive.cli.gaze_screen import add_import_eyelink, add_import_prolab
 from gazedrive.cli.options import add_config_options, config_from_args
 from gazedrive.errors import GazedriveError
 
-# SynthGazeConfig's fields that stay at their sourced values (gazedrive.gaze.synthetic);
+# SynthGazeConfig's fields that stay at their sourced values (gazedrive.gaze.synth.episodes);
 # the command line sets the seed, the sampling rate and the pixels per degree.
 SYNTH_SHOWN = ("seed", "rate_hz", "px_per_degree")
 
@@ -53,7 +53,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _add_synth(verbs: argparse._SubParsersAction) -> None:
     """``gaze synth``: the synthetic driver-gaze model (its options from SynthGazeConfig)."""
-    from gazedrive.gaze.synthetic import SynthGazeConfig
+    from gazedrive.gaze.synth.episodes import SynthGazeConfig
 
     s = verbs.add_parser(
         "synth",
@@ -63,7 +63,7 @@ def _add_synth(verbs: argparse._SubParsersAction) -> None:
         description="Synthetic driver gaze from the recorded pose and track: guiding fixations "
         "1-2 s ahead on the path (tangent point on bends), near-road glances, look-aheads, "
         "saccades, blinks, 0.4 deg tracker error, 60 Hz on its own clock. Parameters and their "
-        "sources: gazedrive.gaze.synthetic.",
+        "sources: gazedrive.gaze.synth.episodes.",
     )
     s.add_argument("dataset", help="dataset folder written by `gazedrive collect`")
     hidden = [f.name for f in dataclasses.fields(SynthGazeConfig) if f.name not in SYNTH_SHOWN]
@@ -147,7 +147,7 @@ def _add_record_tobii(verbs: argparse._SubParsersAction) -> None:
 
 
 def run_synth(args: argparse.Namespace) -> int:
-    from gazedrive.gaze.synthetic import SynthGazeConfig, synth_dataset
+    from gazedrive.gaze.synth.episodes import SynthGazeConfig, synth_dataset
 
     config = config_from_args(SynthGazeConfig, args)
     written = synth_dataset(
@@ -161,7 +161,7 @@ def run_synth(args: argparse.Namespace) -> int:
 
 
 def run_import(args: argparse.Namespace) -> int:
-    from gazedrive.gaze.ogama import OgamaImportConfig, import_ogama
+    from gazedrive.gaze.formats.ogama import OgamaImportConfig, import_ogama
 
     episode_map = parse_map(args.map, "trial", int)
     try:
@@ -170,7 +170,7 @@ def run_import(args: argparse.Namespace) -> int:
             subject=args.subject,
             episode_map=episode_map,
             event_time=args.event_time,
-            **({"marker_keys": dict(args.marker_key)} if args.marker_key else {}),
+            **({"markers": dict(args.marker_key)} if args.marker_key else {}),
         )
     except ValueError as exc:
         raise GazedriveError(str(exc)) from exc
@@ -181,8 +181,8 @@ def run_import(args: argparse.Namespace) -> int:
 
 
 def run_tobii(args: argparse.Namespace) -> int:
-    from gazedrive.gaze.mouse import open_window
-    from gazedrive.gaze.tobii import find_tracker, load_sdk, record_tobii
+    from gazedrive.gaze.live.mouse import open_window
+    from gazedrive.gaze.live.tobii import find_tracker, load_sdk, record_tobii
 
     sdk = load_sdk()
     tracker = find_tracker(sdk, args.serial)

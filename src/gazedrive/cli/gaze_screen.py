@@ -77,7 +77,7 @@ def add_import_eyelink(verbs: argparse._SubParsersAction) -> None:
 
 
 def _screen_options(p: argparse.ArgumentParser, key: str, key_help: str, markers: str) -> None:
-    """The options every screen-pixel file import shares (gazedrive.gaze.screen_import)."""
+    """The options every screen-pixel file import shares (gazedrive.gaze.formats.screen)."""
     p.add_argument("source", metavar="FILE", help="the exported file")
     p.add_argument(
         "--episodes", required=True, metavar="DIR", help="dataset folder to attach the gaze to"
@@ -132,7 +132,7 @@ def _print_written(written: dict) -> int:
 
 
 def run_import_prolab(args: argparse.Namespace) -> int:
-    from gazedrive.gaze.tobii_prolab import ProLabImportConfig, import_prolab
+    from gazedrive.gaze.formats.prolab import ProLabImportConfig, import_prolab
 
     config = _screen_config(
         ProLabImportConfig, args, participant=args.participant, time_unit=args.time_unit
@@ -141,7 +141,7 @@ def run_import_prolab(args: argparse.Namespace) -> int:
 
 
 def run_import_eyelink(args: argparse.Namespace) -> int:
-    from gazedrive.gaze.eyelink import EyeLinkImportConfig, import_eyelink
+    from gazedrive.gaze.formats.eyelink import EyeLinkImportConfig, import_eyelink
 
     config = _screen_config(EyeLinkImportConfig, args, eye=args.eye)
     return _print_written(import_eyelink(args.source, args.episodes, config, args.overwrite))

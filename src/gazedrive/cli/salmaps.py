@@ -40,7 +40,7 @@ EXCLUDE = ("central_side_sigmas", "crop_reach_sigmas", "mask_hud_in_crops")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from gazedrive.gaze.saliency import SaliencyConfig
+    from gazedrive.gaze.maps.saliency import SaliencyConfig
 
     p = verb_parser(
         sub,
@@ -61,7 +61,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from gazedrive.data.salmaps import SalmapsReader
-    from gazedrive.gaze.saliency import SaliencyConfig, salmaps_dataset
+    from gazedrive.gaze.maps.saliency import SaliencyConfig, salmaps_dataset
 
     config = config_from_args(SaliencyConfig, args)
     if args.figure:  # checked before the maps are made, so a bad name costs no work

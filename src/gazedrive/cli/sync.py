@@ -30,7 +30,7 @@ FLAGS = {
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from gazedrive.gaze.sync import SyncConfig
+    from gazedrive.gaze.sync.dataset import SyncConfig
 
     p = verb_parser(
         sub,
@@ -47,8 +47,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gazedrive.gaze.sync import SyncConfig, sync_dataset, sync_dir
-    from gazedrive.gaze.sync_config import weights_description
+    from gazedrive.gaze.sync.config import weights_description
+    from gazedrive.gaze.sync.dataset import SyncConfig, sync_dataset, sync_dir
 
     config = config_from_args(SyncConfig, args)
     summary = sync_dataset(args.dataset, config, progress=not args.no_progress)

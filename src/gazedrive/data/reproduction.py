@@ -35,6 +35,5 @@ def require_reproduction(root: str | Path, verb: str) -> Path:
     else:
         what = f"not a reproduction folder (no {' or '.join(missing)})"
     raise GazedriveError(
-        f"{root}: {what}; {verb} takes a folder with {LAYOUT} (the --out of "
-        "`gazedrive reproduce`)"
+        f"{root}: {what}; {verb} takes a folder with {LAYOUT} (the --out of `gazedrive reproduce`)"
     )

@@ -2,7 +2,7 @@
 
 The one reader of that format: training (:func:`gazedrive.data.datasets.load_saliency`),
 evaluation, ``check``, the viewer and the ``salmaps`` verb all read through
-:class:`SalmapsReader`. The maps are written by :func:`gazedrive.gaze.saliency.salmaps_dataset`
+:class:`SalmapsReader`. The maps are written by :func:`gazedrive.gaze.maps.saliency.salmaps_dataset`
 (which computes them); the folder is chosen by :func:`gazedrive.data.folders.pick_config_folder`.
 """
 
@@ -50,7 +50,7 @@ class SalmapsReader:
         self.root = Path(root)
         self.folder = resolve_salmaps_folder(self.root, config_hash)
         self.hash = self.folder.name
-        # The SaliencyConfig as a dict (gazedrive.gaze.saliency.SaliencyConfig.from_dict types it).
+        # The SaliencyConfig as a dict (gazedrive.gaze.maps.saliency.SaliencyConfig.from_dict types it).
         self.config: dict[str, Any] = read_json(self.folder / CONFIG_FILE, "the saliency config")
 
     def episode_indices(self) -> list[int]:

@@ -3,7 +3,7 @@
 A driver trained with ``--input gaze`` and an input-time fusion (multiply, floor, channel,
 two-stream) learns from the dataset's own gaze maps (salmaps: eq. 1 around each frame's
 synced gaze point). When it drives, nothing recorded exists, so the map is made the way the
-data's was, from the state itself: the synthetic driver of :mod:`gazedrive.gaze.synthetic`
+data's was, from the state itself: the synthetic driver of :mod:`gazedrive.gaze.synth.episodes`
 (the dataset's ``gaze/config.json``, the same model that made its gaze) looks at the road of
 the true pose in the Gymnasium env (``info["gaze"]`` of ``gazedrive/CarRacingHood-v0`` with
 ``synthetic_gaze=True``), and eq. 1 with the dataset's σ turns the point into the map, area
@@ -27,8 +27,8 @@ from gazedrive.data.datasets import downsample_maps
 from gazedrive.data.reader import DatasetReader
 from gazedrive.data.salmaps import SalmapsReader
 from gazedrive.errors import GazedriveError
-from gazedrive.gaze.online import make_env
-from gazedrive.gaze.saliency import SaliencyConfig, gaussian_maps
+from gazedrive.gaze.maps.saliency import SaliencyConfig, gaussian_maps
+from gazedrive.gaze.synth.online import make_env
 from gazedrive.io import read_json
 from gazedrive.models.attention import TRAINING_ONLY_FUSIONS
 from gazedrive.models.pipeline import Pipeline, RunPolicy

@@ -23,9 +23,18 @@ from gazedrive.io import read_json
 from gazedrive.models.attention import FUSIONS
 
 FIELDS = (
-    "task", "input", "fusion", "roadsal_floor", "fusion_floor", "history", "history_stride",
-    "frame_shape", "hud_rows", "camera", "data",
-)  # fmt: skip
+    "task",
+    "input",
+    "fusion",
+    "roadsal_floor",
+    "fusion_floor",
+    "history",
+    "history_stride",
+    "frame_shape",
+    "hud_rows",
+    "camera",
+    "data",
+)
 
 
 def _whole(value: Any) -> bool:

@@ -20,8 +20,15 @@ COLOURS = {"Model1": "#4C72B0", "Model2": "#DD8452", "Model3": "#55A868", "Oracl
 
 def _save(fig: plt.Figure, path: Path) -> Path:
     # Every figure names the CPU it was made on: numbers and timings differ between CPUs.
-    fig.text(0.995, 0.005, f"CPU: {machine.describe()}", ha="right", va="bottom", fontsize=6,
-             color="#777777")  # fmt: skip
+    fig.text(
+        0.995,
+        0.005,
+        f"CPU: {machine.describe()}",
+        ha="right",
+        va="bottom",
+        fontsize=6,
+        color="#777777",
+    )
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight")
     plt.close(fig)

@@ -86,7 +86,7 @@ def _salmaps(reader: DatasetReader, episode: int, hash_: str | None, shape, leng
 def _sync_gaze(root: Path, episode: int, hash_: str | None, length: int, required: bool):
     """(x, y, hash) of the synced gaze per frame, or None when this episode has none (an
     error instead when the user named the sync folder)."""
-    from gazedrive.gaze.sync import latest_sync, load_sync, sync_folder
+    from gazedrive.gaze.sync.dataset import latest_sync, load_sync, sync_folder
 
     if not hash_:
         if not (root / K.SYNC_DIR).is_dir():

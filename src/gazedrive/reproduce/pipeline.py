@@ -50,19 +50,19 @@ def _collect(scale: Scale, data: Path, ray: str | None) -> None:
 
 
 def _gaze(data: Path) -> None:
-    from gazedrive.gaze.synthetic import SynthGazeConfig, synth_dataset
+    from gazedrive.gaze.synth.episodes import SynthGazeConfig, synth_dataset
 
     synth_dataset(data, SynthGazeConfig(), overwrite=True)
 
 
 def _sync(data: Path) -> None:
-    from gazedrive.gaze.sync import SyncConfig, sync_dataset
+    from gazedrive.gaze.sync.dataset import SyncConfig, sync_dataset
 
     sync_dataset(data, SyncConfig())
 
 
 def _salmaps(data: Path) -> None:
-    from gazedrive.gaze.saliency import SaliencyConfig, salmaps_dataset
+    from gazedrive.gaze.maps.saliency import SaliencyConfig, salmaps_dataset
 
     salmaps_dataset(data, SaliencyConfig())
 

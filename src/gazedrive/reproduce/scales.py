@@ -181,4 +181,3 @@ EVALUATE_FIELDS = ("closed_loop_tracks", "driving_tracks", "closed_loop_steps")
 def evaluation_sizes(scale: dict) -> dict[str, int]:
     """The EvaluateConfig values of a scale (``Scale.to_dict()``, as in reproduce.json)."""
     return {k: int(scale[k]) for k in EVALUATE_FIELDS if k in scale}
-

@@ -3,7 +3,7 @@
 ``gymnasium.make("gazedrive/CarRacingHood-v0")`` (first-person hood frames, any square size
 via ``frame_size``) and ``gazedrive/CarRacingTop-v0`` (CarRacing's 96×96 chase view) after
 ``import gazedrive`` build :class:`CarRacingCameraEnv`; both are registered with a string
-entry point (:func:`gazedrive.gaze.online.make_env`), so nothing here is imported until an
+entry point (:func:`gazedrive.gaze.synth.online.make_env`), so nothing here is imported until an
 env is made (see ``gazedrive/__init__.py``).
 
 The env is built from the parts recording uses — :class:`CarRacingSimulator` (the opening
@@ -15,7 +15,7 @@ seed ``s``: the same track as ``CarRacing-v3`` reset with ``s`` and as a collect
 whose metadata says ``seed: s``.
 
 With ``synthetic_gaze=True`` the registered env is wrapped in
-:class:`gazedrive.gaze.online.SyntheticGazeInfo`, whose info dict also carries where the
+:class:`gazedrive.gaze.synth.online.SyntheticGazeInfo`, whose info dict also carries where the
 synthetic driver looks in the frame; the gaze model lives in the gaze layer, above this one,
 and reads the car through :meth:`CarRacingCameraEnv.car_state`, ``zoom`` and ``sim_time``.
 """

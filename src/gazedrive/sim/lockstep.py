@@ -195,9 +195,15 @@ def run_groups(
     """
     options = {"oracle": oracle, "progress": progress, "desc": desc, "ray": ray}
     (results,) = run_jobs(
-        [(specs, make_policy)], camera, frame_size, workers, **options,
-        group_size=group_size, history=history, make_env=make_env,
-    )  # fmt: skip
+        [(specs, make_policy)],
+        camera,
+        frame_size,
+        workers,
+        **options,
+        group_size=group_size,
+        history=history,
+        make_env=make_env,
+    )
     return results
 
 

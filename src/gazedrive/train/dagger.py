@@ -211,15 +211,26 @@ def _round(
 
 
 def _drive(
-    specs: list[DriveSpec], run: Path, base: RunInfo, config: DaggerConfig, progress: bool,
-    desc: str, ray: str | None = None,
-) -> list[dict]:  # fmt: skip
+    specs: list[DriveSpec],
+    run: Path,
+    base: RunInfo,
+    config: DaggerConfig,
+    progress: bool,
+    desc: str,
+    ray: str | None = None,
+) -> list[dict]:
     """The run's driver on ``specs``, through the camera its dataset was recorded with."""
     camera, size = base.camera, base.frame_shape[0]
     return run_groups(
-        specs, RunPolicy(run), camera, size, config.workers, progress=progress, desc=desc,
+        specs,
+        RunPolicy(run),
+        camera,
+        size,
+        config.workers,
+        progress=progress,
+        desc=desc,
         ray=ray,
-    )  # fmt: skip
+    )
 
 
 def _drive_round(

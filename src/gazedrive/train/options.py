@@ -160,7 +160,8 @@ class TrainOptions(StageConfig):
         },
     )
     channels_last: bool = field(
-        default=True, metadata={"help": "use the channels_last memory layout (on CPU faster than NCHW)"}
+        default=True,
+        metadata={"help": "use the channels_last memory layout (on CPU faster than NCHW)"},
     )
     threads: int = field(
         default=0,

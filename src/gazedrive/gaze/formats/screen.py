@@ -7,7 +7,7 @@ does what the OGAMA import does with its trials, so every file format behaves al
 
 - screen pixels → frame pixels through the rectangle the frame occupied on the screen
   (:func:`to_frame`, which the OGAMA import uses too). Without ``--frame-rect`` the rectangle
-  is where gazedrive's own full-screen player puts the frame (:func:`gazedrive.gaze.tobii.
+  is where gazedrive's own full-screen player puts the frame (:func:`gazedrive.gaze.live.tobii.
   fit_rect`: the largest whole-number scale, centred) on the screen size the file records;
 - events whose text is a configured marker (``start=F5``) become the stream's sync markers;
 - one recording becomes one episode (``--map KEY=EPISODE``, else in order; two recordings
@@ -21,7 +21,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -29,10 +29,9 @@ from gazedrive import constants as K
 from gazedrive.config import StageConfig
 from gazedrive.data.reader import DatasetReader
 from gazedrive.errors import GazedriveError
-from gazedrive.gaze.ogama_read import SQLITE_MAGIC
 from gazedrive.gaze.stream import GazeStream, refuse_existing, refuse_mixed_sources, write_stream
-from gazedrive.gaze.tobii import fit_rect
 
+SQLITE_MAGIC = b"SQLite format 3\x00"  # the first 16 bytes of an SQLite file (OGAMA projects)
 MAX_SCREEN_PX = 100_000  # no screen is wider; also bounds gaze positions (as OGAMA's MAX_PX)
 
 
@@ -53,6 +52,17 @@ def check_frame_rect(frame_rect: tuple) -> tuple:
     return rect
 
 
+def fit_rect(
+    frame_size: tuple[int, int], screen_size: tuple[int, int]
+) -> tuple[int, int, int, int]:
+    """Largest whole-number scale of the frame centred on the screen: left, top, w, h px."""
+    fw, fh = frame_size
+    sw, sh = screen_size
+    scale = max(1, min(sw // fw, sh // fh))
+    w, h = fw * scale, fh * scale
+    return (sw - w) // 2, (sh - h) // 2, w, h
+
+
 @dataclass
 class ScreenRecording:
     """One recording as a tracker file holds it: seconds on its clock, screen pixels."""
@@ -71,6 +81,8 @@ class ScreenRecording:
 @dataclass(frozen=True)
 class ScreenImportConfig(StageConfig):
     """Options every screen-pixel import shares; each format adds its own (subclasses)."""
+
+    MARKER_FLAG: ClassVar[str] = "--marker"  # the CLI option that sets ``markers``
 
     frame_rect: tuple | None = None  # left, top, width, height in screen px; None: fit_rect
     markers: dict = field(default_factory=lambda: {"start": "F5", "end": "F6"})
@@ -120,8 +132,11 @@ def rate_of(t: np.ndarray) -> float:
     return 1.0 / median if median > 0 and 1.0 / median <= 1e5 else 60.0
 
 
-def markers_of(rec: ScreenRecording, markers: dict[str, str]) -> dict[str, float]:
-    """The first event matching each marker's text (case and outer spaces ignored)."""
+def markers_of(
+    rec: ScreenRecording, markers: dict[str, str], flag: str = "--marker"
+) -> dict[str, float]:
+    """The first event matching each marker's text (case and outer spaces ignored); ``flag``
+    is the importer's option that names the markers, for the message when none is found."""
     found = {}
     for name, text in markers.items():
         want = text.strip().lower()
@@ -136,7 +151,7 @@ def markers_of(rec: ScreenRecording, markers: dict[str, str]) -> dict[str, float
         raise GazedriveError(
             f"{rec.where}: no event {wanted}, so the stream cannot be synchronised "
             f"(events: {shown or 'none'}{', ...' if len(seen) > 6 else ''}); "
-            "name the events that mark the drive with --marker NAME=TEXT"
+            f"name the events that mark the drive with {flag} NAME=TEXT"
         )
     return found
 
@@ -154,7 +169,7 @@ def to_stream(
         valid=rec.valid & np.isfinite(x) & np.isfinite(y),
         source=source,
         rate_hz=rec.rate_hz if rec.rate_hz else rate_of(rec.t),
-        markers=markers_of(rec, config.markers),
+        markers=markers_of(rec, config.markers, config.MARKER_FLAG),
         extra={
             **rec.extra,
             "recording": rec.key,
@@ -298,3 +313,35 @@ def hint(path: str | Path, text: str | None, expected: str) -> str:
     """'; it looks like X' when the content suggests another importer, else ''."""
     guess = looks_like(path, text)
     return f"; it looks like {guess}" if guess and expected not in guess else ""
+
+
+def one_line(name: str) -> str:
+    """A name from the file as messages show it: as is, or escaped if it would break a line."""
+    return name if name.isprintable() else repr(name)[1:-1]
+
+
+def names_text(names: list[str]) -> str:
+    # An empty name ('' from a blank cell) shown as '', not as nothing between two commas.
+    return ", ".join(one_line(n) if n else "''" for n in names) or "none"
+
+
+def choose_subject(
+    subject: str, subjects: list[str], where: str, what: str = "subject", flag: str = "--subject"
+) -> str:
+    """The subject asked for (any case), else the only one; ``what`` and ``flag`` name them as
+    the importer's option does (Pro Lab: participant, --participant)."""
+    if not subjects:
+        raise GazedriveError(f"{where}: no {what}s in it, so nothing to import")
+    if subject:
+        match = [s for s in subjects if s.lower() == subject.lower()]
+        if not match:
+            raise GazedriveError(
+                f"{where}: no {what} {subject!r} ({what}s: {names_text(subjects)})"
+            )
+        return match[0]
+    if len(set(subjects)) != 1:
+        raise GazedriveError(
+            f"{where}: {len(set(subjects))} {what}s ({names_text(subjects)}); "
+            f"choose one with {flag}"
+        )
+    return subjects[0]

@@ -1,6 +1,6 @@
 """Read one subject's trials from an OGAMA project database (SQLite) into raw trials.
 
-What the database holds and how it is checked is in :mod:`gazedrive.gaze.ogama`; this module
+What the database holds and how it is checked is in :mod:`gazedrive.gaze.formats.ogama`; this module
 only reads, and names the table, row and column of anything malformed.
 """
 
@@ -15,14 +15,9 @@ import numpy as np
 import pandas as pd
 
 from gazedrive.errors import GazedriveError
-from gazedrive.gaze.ogama_numbers import numbers, parse_numbers
-from gazedrive.gaze.ogama_recording import (
-    OgamaRecording,
-    check_order,
-    choose_subject,
-    names_text,
-    one_line,
-)
+from gazedrive.gaze.formats.ogama.numbers import numbers, parse_numbers
+from gazedrive.gaze.formats.ogama.recording import OgamaRecording, check_order
+from gazedrive.gaze.formats.screen import choose_subject, names_text, one_line
 
 
 @dataclass

@@ -28,6 +28,7 @@ import numpy as np
 
 from gazedrive.data.reader import DatasetReader
 from gazedrive.errors import GazedriveError
+from gazedrive.gaze.formats.screen import fit_rect
 from gazedrive.gaze.stream import GazeStream, refuse_existing, write_stream
 
 FIELDS = (
@@ -157,17 +158,6 @@ def _points(values: list) -> np.ndarray:
         if v is not None and len(v) >= 2:
             out[i] = v[0], v[1]
     return out
-
-
-def fit_rect(
-    frame_size: tuple[int, int], screen_size: tuple[int, int]
-) -> tuple[int, int, int, int]:
-    """Largest whole-number scale of the frame centred on the screen: left, top, w, h px."""
-    fw, fh = frame_size
-    sw, sh = screen_size
-    scale = max(1, min(sw // fw, sh // fh))
-    w, h = fw * scale, fh * scale
-    return (sw - w) // 2, (sh - h) // 2, w, h
 
 
 def watch_episode(

@@ -1,6 +1,6 @@
 """Read an OGAMA text export (tab- or ';'-separated) into raw trials, one per subject and trial.
 
-What the format holds and how it is checked is in :mod:`gazedrive.gaze.ogama`; this module
+What the format holds and how it is checked is in :mod:`gazedrive.gaze.formats.ogama`; this module
 only parses, and names the line and the column of anything malformed.
 """
 
@@ -12,8 +12,9 @@ import numpy as np
 import pandas as pd
 
 from gazedrive.errors import GazedriveError
-from gazedrive.gaze.ogama_numbers import FIELDS, parse_numbers
-from gazedrive.gaze.ogama_recording import OgamaRecording, check_order
+from gazedrive.gaze.formats.ogama.numbers import FIELDS, parse_numbers
+from gazedrive.gaze.formats.ogama.recording import OgamaRecording, check_order
+from gazedrive.gaze.formats.screen import read_text as decode_file
 
 TEXT_REQUIRED = (
     "SubjectName",
@@ -31,22 +32,11 @@ TEXT_REQUIRED = (
 )
 
 
-def _decode(path: Path) -> str:
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise GazedriveError(f"{path}: cannot read it ({exc.strerror or exc})") from exc
-    try:
-        return data.decode("utf-8-sig")
-    except UnicodeDecodeError:
-        return data.decode("cp1252", errors="replace")  # OGAMA runs on Windows
-
-
 def _text_columns(path: Path) -> tuple[dict[str, list[str]], list[str]]:
     """The export's TEXT_REQUIRED columns as text cells per row, and each row's label."""
     lines = [
         (n, line)
-        for n, line in enumerate(_decode(path).splitlines(), 1)
+        for n, line in enumerate(decode_file(path).splitlines(), 1)
         if line.strip() and not line.lstrip().startswith("#")
     ]
     if not lines:

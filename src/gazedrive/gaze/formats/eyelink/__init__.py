@@ -35,8 +35,8 @@ from pathlib import Path
 import numpy as np
 
 from gazedrive.errors import GazedriveError
-from gazedrive.gaze.eyelink_lines import Block, LineReader
-from gazedrive.gaze.screen_import import (
+from gazedrive.gaze.formats.eyelink.asc import Block, LineReader
+from gazedrive.gaze.formats.screen import (
     ScreenImportConfig,
     ScreenRecording,
     attach,

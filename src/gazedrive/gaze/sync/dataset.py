@@ -45,9 +45,9 @@ from gazedrive.data.folders import episode_name, pick_config_folder
 from gazedrive.data.reader import DatasetReader
 from gazedrive.errors import GazedriveError
 from gazedrive.gaze.stream import GazeStream, read_stream, stream_episodes
-from gazedrive.gaze.sync_clock import ClockFit, fit_clock
-from gazedrive.gaze.sync_config import SyncConfig
-from gazedrive.gaze.sync_points import sync_points
+from gazedrive.gaze.sync.clock import ClockFit, fit_clock
+from gazedrive.gaze.sync.config import SyncConfig
+from gazedrive.gaze.sync.points import sync_points
 from gazedrive.io import atomic_path, write_json
 
 

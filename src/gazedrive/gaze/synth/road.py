@@ -5,7 +5,7 @@ into the picture (through the dataset's own camera, top-down or hood), the last 
 whether a bend is coming, and the tangent point of its inner edge (the point of the inner
 kerb the line of sight grazes; Land & Lee 1994). :meth:`RoadView.target` turns a fixation
 kind and distance into a pixel. The model's few settings it needs come as arguments
-(:func:`gazedrive.gaze.synth_eye.road_view` passes them from a ``SynthGazeConfig``), so this
+(:func:`gazedrive.gaze.synth.eye.road_view` passes them from a ``SynthGazeConfig``), so this
 module sits below the model and imports nothing of it.
 """
 

@@ -72,7 +72,6 @@ from tqdm import tqdm
 from gazedrive import constants as K
 from gazedrive.data.reader import DatasetReader
 from gazedrive.errors import GazedriveError
-from gazedrive.gaze.road_view import KINDS
 from gazedrive.gaze.stream import (
     GazeStream,
     refuse_existing,
@@ -80,8 +79,9 @@ from gazedrive.gaze.stream import (
     stream_path,
     write_stream,
 )
-from gazedrive.gaze.synth_config import SynthGazeConfig
-from gazedrive.gaze.synth_eye import draw_fixations, min_jerk, road_view, sample_positions
+from gazedrive.gaze.synth.config import SynthGazeConfig
+from gazedrive.gaze.synth.eye import draw_fixations, min_jerk, road_view, sample_positions
+from gazedrive.gaze.synth.road import KINDS
 from gazedrive.sim.base import Camera
 from gazedrive.sim.view import camera_for
 

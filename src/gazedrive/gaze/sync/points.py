@@ -1,6 +1,6 @@
 """One gaze point per frame from samples on the simulator clock (sync steps 2-7), vectorised.
 
-The steps are described in gazedrive.gaze.sync.
+The steps are described in gazedrive.gaze.sync.dataset.
 """
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 
 from gazedrive import constants as K
-from gazedrive.gaze.sync_config import SyncConfig
+from gazedrive.gaze.sync.config import SyncConfig
 
 FRAMES_PER_BLOCK = 1 << 16  # ÷ window: frames synced at once, bounding memory
 

@@ -10,7 +10,7 @@ for the same state is kept as ``oracle_steer``/``oracle_gas``/``oracle_brake`` f
 Keys as in Gymnasium's CarRacing demo: ←/→ steer −1/+1, ↑ gas 1, ↓ brake 0.8; Esc or closing
 the window ends the drive (what was driven is kept). The window shows the drive through the
 dataset's camera at display resolution with the speed in a strip below it
-(:class:`gazedrive.gaze.mouse_view.HumanView`); the recorded frames are the dataset's size,
+(:class:`gazedrive.gaze.live.window.HumanView`); the recorded frames are the dataset's size,
 as ``collect`` records them. The mouse is sampled on the host's ``time.perf_counter``
 clock: once per displayed frame at the pointer's last position, plus once per event poll
 in which the pointer moved (at its newest position: one poll's events share one reading of
@@ -18,7 +18,7 @@ the clock); window pixels are mapped to frame pixels, and the pointer outside th
 the speed strip, off the window, not yet moved) is invalid. Markers
 "start" and "end" are logged when the first and the last frame appear (the episode's
 ``sync_markers`` hold the sim times of the same frames), and samples are re-timed between
-the frames' display times (:func:`gazedrive.gaze.mouse_stream.mouse_stream`) so a frame rate that dips below 50 fps does not
+the frames' display times (:func:`gazedrive.gaze.live.mouse.mouse_stream`) so a frame rate that dips below 50 fps does not
 bend the clock.
 
 The loop takes its events from a callable (``pygame.event.get`` by default), so tests drive
@@ -38,8 +38,7 @@ import numpy as np
 from gazedrive import constants as K
 from gazedrive.data.episode import Episode
 from gazedrive.errors import GazedriveError
-from gazedrive.gaze.mouse_stream import mouse_stream
-from gazedrive.gaze.mouse_view import HumanView
+from gazedrive.gaze.live.window import HumanView
 from gazedrive.gaze.stream import GazeStream
 from gazedrive.sim.oracle import PurePursuitOracle
 from gazedrive.sim.recorder import EpisodeRecorder
@@ -142,9 +141,17 @@ def drive_human(
     inputs = KeyboardMouse(view.to_frame)
     recorder = EpisodeRecorder(ORACLE_COLUMNS)
     display, lap = _drive_loop(
-        sim, view, frame, screen, inputs, PurePursuitOracle(track), recorder,
-        events or pygame.event.get, clock, realtime,
-    )  # fmt: skip
+        sim,
+        view,
+        frame,
+        screen,
+        inputs,
+        PurePursuitOracle(track),
+        recorder,
+        events or pygame.event.get,
+        clock,
+        realtime,
+    )
     tiles = sim.tiles_visited() if hasattr(sim, "tiles_visited") else 0
     episode = recorder.episode(
         track,
@@ -164,10 +171,17 @@ def drive_human(
 
 
 def _drive_loop(
-    sim, view: HumanView, frame: np.ndarray, screen, inputs: KeyboardMouse,
-    oracle: PurePursuitOracle, recorder: EpisodeRecorder, events: Callable[[], list],
-    clock: Callable[[], float], realtime: bool,
-) -> tuple[list[float], bool]:  # fmt: skip
+    sim,
+    view: HumanView,
+    frame: np.ndarray,
+    screen,
+    inputs: KeyboardMouse,
+    oracle: PurePursuitOracle,
+    recorder: EpisodeRecorder,
+    events: Callable[[], list],
+    clock: Callable[[], float],
+    realtime: bool,
+) -> tuple[list[float], bool]:
     """Drive until the episode ends or the human quits, recording every step (the human's
     action, the oracle's for reference); returns the display times and whether a lap ended."""
     import pygame
@@ -246,3 +260,63 @@ def record_human_episode(
     write_episode(out, index, ep)
     rebuild_index(out)
     return index
+
+
+# The stream: pointer samples on the host clock → the raw gaze stream `sync` reads (no pygame
+# involved, so it is tested on made-up samples).
+
+
+def mouse_stream(
+    samples: list[tuple[float, float, float, bool]],
+    display: list[float],
+    fps: float,
+    scale: float,
+) -> GazeStream:
+    """The pointer samples ``(host time, x, y, valid)`` in frame pixels (``scale`` window
+    pixels per frame pixel), re-timed against the moments the frames appeared.
+
+    Frame k appeared at host time ``display[k]`` and shows sim time k / fps. The window may
+    fall below 50 fps now and then, so host time is not a linear function of sim time; each
+    sample is placed on the "display clock" ``display[0] + sim(t)`` with sim(t) interpolated
+    between the frames around it. The markers "start" and "end" (first and last frame shown)
+    are then exact, and sync's linear fit holds whatever the frame rate did. Samples before
+    the first frame or after the last one run on the host clock from there (slope 1): a
+    clamp would give them all the first (last) frame's time.
+
+    Timestamps strictly increase: samples are ordered by host time, and of samples read at
+    the same time only the last (the pointer's newest position) is kept.
+    """
+    s = np.array(samples, dtype=np.float64).reshape(-1, 4)
+    shown = np.asarray(display, dtype=np.float64)
+    if len(shown) == 0 or np.any(np.diff(shown) <= 0):
+        raise ValueError("display times must be given and strictly increase, one per frame")
+    s = s[np.argsort(s[:, 0], kind="stable")]
+    sim = np.arange(len(shown)) / fps
+    t = shown[0] + retime(s[:, 0], shown, sim)
+    newest = np.r_[np.diff(t) > 0, True] if len(t) else np.ones(0, bool)  # last of equal times
+    s, t = s[newest], t[newest]
+    duration = t[-1] - t[0] if len(t) > 1 else 0.0
+    return GazeStream(
+        t=t,
+        x=s[:, 1],
+        y=s[:, 2],
+        valid=s[:, 3] > 0,
+        source="mouse",
+        rate_hz=(len(t) - 1) / duration if duration > 0 else fps,
+        markers={"start": float(shown[0]), "end": float(shown[0] + sim[-1])},
+        extra={
+            "clock": "time.perf_counter of the driving process, re-timed to the frames",
+            "scale": scale,
+            "display_times_s": shown.tolist(),
+        },
+    )
+
+
+def retime(host: np.ndarray, shown: np.ndarray, sim: np.ndarray) -> np.ndarray:
+    """Sim time of host times: piecewise linear through (shown[k], sim[k]), continued with
+    slope 1 before the first and after the last frame. Strictly increasing in ``host``."""
+    inside = np.interp(host, shown, sim)
+    before, after = host < shown[0], host > shown[-1]
+    return np.where(
+        before, sim[0] + (host - shown[0]), np.where(after, sim[-1] + (host - shown[-1]), inside)
+    )

@@ -1,4 +1,4 @@
-"""SyncConfig: the settings of the gaze → frame sync (gazedrive.gaze.sync), checked, and their
+"""SyncConfig: the settings of the gaze → frame sync (gazedrive.gaze.sync.dataset), checked, and their
 description."""
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The lines of an EyeLink ASC file, read one by one into its START ... END recording blocks.
 
-The layout is described in gazedrive.gaze.eyelink, which turns the blocks into recordings.
+The layout is described in gazedrive.gaze.formats.eyelink, which turns the blocks into recordings.
 """
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import re
 from dataclasses import dataclass, field
 
 from gazedrive.errors import GazedriveError
-from gazedrive.gaze.screen_import import MAX_SCREEN_PX
+from gazedrive.gaze.formats.screen import MAX_SCREEN_PX
 
 MAX_TIME_MS = 2**32 - 1
 EYES = ("LEFT", "RIGHT")

@@ -4,8 +4,8 @@
 builds the camera env of :mod:`gazedrive.sim.gym_env` through :func:`make_env`, the
 registered entry point, and wraps it in :class:`SyntheticGazeInfo`, which adds to every
 ``info``: ``gaze`` (float32 pixel (col, row), NaN when there is none), ``gaze_valid`` and
-``gaze_kind`` (one of :data:`gazedrive.gaze.road_view.KINDS`). The point is the eye's own,
-from :mod:`gazedrive.gaze.synthetic`'s fixation model, without the tracker's noise, blinks or
+``gaze_kind`` (one of :data:`gazedrive.gaze.synth.road.KINDS`). The point is the eye's own,
+from :mod:`gazedrive.gaze.synth.episodes`'s fixation model, without the tracker's noise, blinks or
 clock, which belong to a recording, not to the eye. ``gaze_config`` (a ``SynthGazeConfig``
 or a dict of its fields) sets the model.
 """
@@ -19,9 +19,9 @@ import numpy as np
 import pandas as pd
 
 from gazedrive import constants as K
-from gazedrive.gaze.road_view import KINDS, RoadView
-from gazedrive.gaze.synth_config import SynthGazeConfig
-from gazedrive.gaze.synth_eye import draw_fixations, min_jerk, road_view
+from gazedrive.gaze.synth.config import SynthGazeConfig
+from gazedrive.gaze.synth.eye import draw_fixations, min_jerk, road_view
+from gazedrive.gaze.synth.road import KINDS, RoadView
 from gazedrive.sim.base import Camera, CarState
 from gazedrive.sim.gym_env import CarRacingCameraEnv
 
@@ -100,12 +100,12 @@ class SyntheticGazeInfo(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
 
 class OnlineSyntheticGaze:
-    """The synthetic gaze model of :mod:`gazedrive.gaze.synthetic`, one frame at a time.
+    """The synthetic gaze model of :mod:`gazedrive.gaze.synth.episodes`, one frame at a time.
 
     The offline model draws fixations over a recorded episode; here each fixation is drawn
-    by the same code (:func:`gazedrive.gaze.synth_eye.draw_fixations`) from the road as it
+    by the same code (:func:`gazedrive.gaze.synth.eye.draw_fixations`) from the road as it
     is when the previous one ends, and the road point it holds is re-projected every frame
-    (:meth:`gazedrive.gaze.road_view.RoadView.target`). Between fixations the eye moves by
+    (:meth:`gazedrive.gaze.synth.road.RoadView.target`). Between fixations the eye moves by
     a main-sequence saccade with the model's minimum-jerk profile. One instance per episode.
     """
 

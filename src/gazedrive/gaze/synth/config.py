@@ -1,4 +1,4 @@
-"""SynthGazeConfig: the synthetic gaze model's parameters (sourced in gazedrive.gaze.synthetic)."""
+"""SynthGazeConfig: the synthetic gaze model's parameters (sourced in gazedrive.gaze.synth.episodes)."""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """The synthetic eye: where its fixations land on the road, and its path through the saccades.
 
-The model and its sources are described in gazedrive.gaze.synthetic; the live env
-(gazedrive.gaze.online) draws from the same code, one frame at a time.
+The model and its sources are described in gazedrive.gaze.synth.episodes; the live env
+(gazedrive.gaze.synth.online) draws from the same code, one frame at a time.
 """
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ import math
 import numpy as np
 import pandas as pd
 
-from gazedrive.gaze.road_view import KINDS, RoadView
-from gazedrive.gaze.synth_config import SynthGazeConfig
+from gazedrive.gaze.synth.config import SynthGazeConfig
+from gazedrive.gaze.synth.road import KINDS, RoadView
 from gazedrive.sim.base import Camera
 
 

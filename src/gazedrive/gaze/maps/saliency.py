@@ -25,8 +25,8 @@ from gazedrive.data.folders import episode_name
 from gazedrive.data.frames import mask_hud
 from gazedrive.data.reader import DatasetReader
 from gazedrive.errors import GazedriveError
-from gazedrive.gaze.debias import central_bias_crops
-from gazedrive.gaze.sync import load_sync, sync_folder
+from gazedrive.gaze.maps.central_bias import central_bias_crops
+from gazedrive.gaze.sync.dataset import load_sync, sync_folder
 from gazedrive.io import atomic_path
 
 
@@ -182,7 +182,7 @@ def salmaps_dataset(
         if shown is None or (arrays["valid"].sum() and not shown[1]["valid"].sum()):
             shown = (frames, arrays)
     config.save(out / "config.json")
-    from gazedrive.gaze.figures import overlay_figure
+    from gazedrive.gaze.maps.figures import overlay_figure
 
     for path in {out / "overview.png", *([Path(figure)] if figure else [])}:
         overlay_figure(shown[0], shown[1], path)

@@ -1,0 +1,1 @@
+"""Gaze streams on the tracker clock → one gaze point per frame (section 2.1 of the paper)."""
