@@ -3,6 +3,8 @@ tests/test_drive_human_x11.py drives the CLI in a real X window."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pygame
 import pytest
@@ -12,6 +14,7 @@ from gazedrive.data.reader import DatasetReader
 from gazedrive.errors import GazedriveError
 from gazedrive.gaze.live.mouse import (
     ORACLE_COLUMNS,
+    MouseGazeConfig,
     drive_human,
     mouse_stream,
     record_human_episode,
@@ -19,6 +22,7 @@ from gazedrive.gaze.live.mouse import (
 from gazedrive.gaze.live.window import STRIP_PX, HumanView
 from gazedrive.gaze.stream import read_stream
 from gazedrive.gaze.sync.dataset import SyncConfig, load_sync, sync_dataset
+from gazedrive.gaze.synth.config import SynthGazeConfig
 from gazedrive.sim.env import CarRacingSimulator
 
 SCALE = 4
@@ -145,6 +149,17 @@ def test_escape_ends_the_drive_and_episodes_accumulate(screen, tmp_path):
         )
     with pytest.raises(GazedriveError, match="from the hood camera; drive with --camera hood"):
         record_human_episode(out, 3, screen, SCALE, max_steps=5, camera="top")
+    # gaze/config.json says the streams are the mouse's; another source's config is refused
+    # before anything is driven or written (docs/FORMAT.md: one config for all streams).
+    config_path = out / "gaze" / "config.json"
+    assert json.loads(config_path.read_text()) == {"config": "MouseGazeConfig"}
+    SynthGazeConfig().save(config_path)
+    with pytest.raises(GazedriveError, match="hold gaze of another source or settings"):
+        record_human_episode(
+            out, 3, screen, SCALE, max_steps=5, events=scripted_events({}), realtime=False
+        )
+    assert DatasetReader(out).episode_indices() == [0, 1]
+    MouseGazeConfig().save(config_path)
     # The mouse stream goes through sync like any tracker's: frame gaze = the pointer.
     sync_dataset(out, SyncConfig(), progress=False)
     points = load_sync(out, SyncConfig().config_hash(), 0)

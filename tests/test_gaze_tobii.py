@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import json
 import math
 import shutil
 
@@ -127,6 +128,7 @@ def test_record_tobii_plays_an_episode_and_its_gaze_syncs(tiny_dataset, tmp_path
     stream = read_stream(root, 1)
     assert path.name == "ep_000001.parquet" and stream.source == "tobii"
     assert set(stream.markers) == {"start", "end"} and stream.extra["playback_finished"]
+    assert json.loads((root / "gaze" / "config.json").read_text())["config"] == "TobiiLiveConfig"
     sync_dataset(root, SyncConfig(), progress=False)
     points = load_sync(root, SyncConfig().config_hash(), 1)
     # Frame 0 appears with the start marker, before any sample; every later frame has gaze.

@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from gazedrive import constants as K
+from gazedrive.config import StageConfig
 from gazedrive.data.episode import Episode
 from gazedrive.errors import GazedriveError
 from gazedrive.gaze.live.window import HumanView
@@ -45,6 +46,18 @@ from gazedrive.sim.recorder import EpisodeRecorder
 from gazedrive.sim.view import make_camera
 
 ORACLE_COLUMNS = ("oracle_steer", "oracle_gas", "oracle_brake")
+
+
+@dataclass(frozen=True)
+class MouseGazeConfig(StageConfig):
+    """``gaze/config.json`` of a dataset whose gaze is the mouse of people driving it.
+
+    The pointer needs no settings to become frame pixels (the window maps it exactly), so
+    the file says only the source; it still keeps a dataset from mixing mouse streams with
+    synthetic or imported ones under one config (docs/FORMAT.md's one-config rule).
+    """
+
+
 BRAKE = 0.8
 WINDOW_TITLE = "gazedrive: arrows drive, mouse shows where you look, Esc stops"
 
@@ -226,7 +239,7 @@ def record_human_episode(
     from gazedrive.data.folders import episode_indices_in
     from gazedrive.data.info import DatasetInfo
     from gazedrive.data.writer import DatasetWriter, rebuild_index, write_episode
-    from gazedrive.gaze.stream import refuse_existing, write_stream
+    from gazedrive.gaze.stream import refuse_existing, refuse_mixed_sources, write_stream
     from gazedrive.sim.collect import simulator_info
 
     out = Path(out)
@@ -247,6 +260,8 @@ def record_human_episode(
     if index in done:
         raise GazedriveError(f"{out}: episode {index} already exists; choose another --episode")
     refuse_existing(out, [index], overwrite=False)
+    gaze_config = MouseGazeConfig()
+    refuse_mixed_sources(out, [index], gaze_config)
     sim = HumanView(camera, frame_size, scale).simulator(max_steps)
     try:
         ep, stream = drive_human(
@@ -259,6 +274,7 @@ def record_human_episode(
     write_stream(out, index, stream)  # the data file, written next, is the episode's commit point
     write_episode(out, index, ep)
     rebuild_index(out)
+    gaze_config.save(out / K.GAZE_DIR / "config.json")
     return index
 
 

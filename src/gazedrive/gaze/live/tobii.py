@@ -21,15 +21,23 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from gazedrive import constants as K
+from gazedrive.config import StageConfig
 from gazedrive.data.reader import DatasetReader
 from gazedrive.errors import GazedriveError
 from gazedrive.gaze.formats.screen import fit_rect
-from gazedrive.gaze.stream import GazeStream, refuse_existing, write_stream
+from gazedrive.gaze.stream import (
+    GazeStream,
+    refuse_existing,
+    refuse_mixed_sources,
+    write_stream,
+)
 
 FIELDS = (
     "system_time_stamp",
@@ -194,6 +202,16 @@ def watch_episode(
     return True
 
 
+@dataclass(frozen=True)
+class TobiiLiveConfig(StageConfig):
+    """``gaze/config.json`` of streams recorded live with a Tobii Pro tracker.
+
+    Where the frame was on the display is stored in each stream (it follows the screen the
+    recording ran on), so the file says only the source; it keeps a dataset from mixing live
+    Tobii streams with synthetic or imported ones under one config (docs/FORMAT.md).
+    """
+
+
 def record_tobii(
     root: str | Path,
     episode: int,
@@ -210,6 +228,8 @@ def record_tobii(
     """
     reader = DatasetReader(root)
     refuse_existing(root, [episode], overwrite)
+    config = TobiiLiveConfig()
+    refuse_mixed_sources(root, [episode], config)
     frames = reader.load_frames(episode)
     size = screen.get_size()
     rect = fit_rect((frames.shape[2], frames.shape[1]), size)
@@ -227,4 +247,6 @@ def record_tobii(
         )
     stream = recorder.to_stream()
     stream.extra["playback_finished"] = finished
-    return write_stream(root, episode, stream)
+    written = write_stream(root, episode, stream)
+    config.save(Path(root) / K.GAZE_DIR / "config.json")
+    return written
