@@ -30,7 +30,7 @@ LAYERS: tuple[tuple[int, tuple[str, ...]], ...] = (
     (4, ("train",)),
     (5, ("eval", "report")),
     (6, ("reproduce", "study")),
-    (8, ("cli",)),
+    (7, ("cli",)),
 )
 CHAINED = {0}  # layers whose names are ordered (each imports only earlier ones), not siblings
 

@@ -1,1 +1,1 @@
-"""gazedrive.gaze"""
+"""Eye gaze: sources and tracker files → raw streams, sync to frames, saliency maps."""

@@ -1,1 +1,1 @@
-"""gazedrive.report"""
+"""What a person reads: the report (Markdown and HTML with figures) and the episode viewer."""
