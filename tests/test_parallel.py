@@ -1,14 +1,24 @@
 """The local Executor keeps its worker processes from one map to the next, and drops them
-when a map fails or is abandoned (no queued job of a failed map may run on)."""
+when a map fails or is abandoned (no queued job of a failed map may run on); a worker that
+dies fails the map in one line instead of hanging it."""
 
 from __future__ import annotations
 
 import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
 
 import pytest
 
 from gazedrive import parallel
+from gazedrive.data.reader import DatasetReader
+from gazedrive.errors import GazedriveError
 from gazedrive.parallel import Executor
+from gazedrive.sim.collect import CollectConfig, collect
 
 
 def _pid(_: int) -> int:
@@ -57,3 +67,89 @@ def test_a_pool_has_no_more_workers_than_jobs(fresh_pools):
     # Many cores, few jobs (a 3-episode collect on 16 cores): 3 processes start, not 16.
     assert len(set(Executor(16).map(_pid, range(3)))) <= 3
     assert [key[0] for key in parallel._POOLS] == [3]
+
+
+def _die(x: int) -> int:
+    if x == 1:
+        os.kill(os.getpid(), signal.SIGKILL)  # what the OOM killer does
+    return x
+
+
+def _children() -> set[int]:
+    """This process's child processes, from /proc (no psutil here)."""
+    found = set()
+    for task in Path(f"/proc/{os.getpid()}/task").iterdir():
+        text = (task / "children").read_text().split()
+        found |= {int(pid) for pid in text}
+    return found
+
+
+def test_a_killed_worker_fails_the_map_in_one_line(fresh_pools):
+    started = time.monotonic()
+    with pytest.raises(GazedriveError, match="a worker process died before it finished"):
+        list(Executor(2).map(_die, range(6)))
+    assert time.monotonic() - started < 60  # multiprocessing.Pool waited here for ever
+    assert not parallel._POOLS
+    assert list(Executor(2).map(_die, [0, 2])) == [0, 2]  # the next map starts anew
+
+
+@pytest.mark.timeout(240)
+def test_a_worker_killed_mid_drive_fails_collect_and_resume_finishes(fresh_pools, tmp_path):
+    # A real collect with two simulator workers; one is killed while it drives.
+    config = CollectConfig(episodes=4, max_steps=400, camera="top")
+    out = tmp_path / "ds"
+    before = _children()
+    errors: list[BaseException] = []
+
+    def run() -> None:
+        try:
+            collect(config, out, workers=2, progress=False)
+        except BaseException as exc:  # handed to the test's thread below
+            errors.append(exc)
+
+    thread = threading.Thread(target=run)
+    thread.start()
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not (out / "data").is_dir():
+        time.sleep(0.1)  # the workers are up and driving once the dataset folder exists
+    time.sleep(1.0)
+    workers = sorted(_children() - before)
+    assert workers, "no worker process was started"
+    os.kill(workers[-1], signal.SIGKILL)
+    thread.join(120)
+    assert not thread.is_alive(), "collect hung after its worker was killed"
+    assert len(errors) == 1 and isinstance(errors[0], GazedriveError), errors
+    assert "worker process died" in str(errors[0])
+    # Nothing half-written: a resume records what is missing and the dataset is whole.
+    collect(config, out, workers=1, resume=True, progress=False)
+    assert DatasetReader(out).episode_indices() == [0, 1, 2, 3]
+
+
+SCRIPT = """
+from gazedrive.parallel import Executor
+
+def double(x):
+    return 2 * x
+
+print(list(Executor(2).map(double, [1, 2, 3])))
+"""
+
+
+@pytest.mark.parametrize("how", ["file", "stdin"])
+def test_a_script_without_the_main_guard_is_told_how_to_fix_it(tmp_path, how):
+    # Spawned workers import the caller's main module: without the guard each one starts
+    # a pool of its own while it bootstraps (a file), or cannot find `double` (stdin).
+    script = tmp_path / "no_guard.py"
+    script.write_text(SCRIPT)
+    argv = [sys.executable, str(script)] if how == "file" else [sys.executable, "-"]
+    done = subprocess.run(
+        argv,
+        input=None if how == "file" else SCRIPT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=tmp_path,
+    )
+    assert done.returncode != 0
+    assert 'if __name__ == "__main__":' in done.stderr
+    assert "a worker process died before it finished its job" in done.stderr

@@ -4,7 +4,10 @@ go through :class:`Executor`, so there is one code path with two backends.
 
 - local (``ray=None``): ``workers`` spawned processes (pygame/SDL state must not be
   forked), kept for the next map of this process; with one worker or one job, in this
-  process.
+  process. A worker that dies (killed, crashed in Box2D, or unable to import the caller's
+  main module) fails the map at once with one line saying so: the processes are a
+  ``concurrent.futures`` pool, which reports a broken pool, where ``multiprocessing.Pool``
+  replaced the dead worker and waited for ever on the job it had taken.
 - Ray (``ray="auto"``, an address such as ``10.0.0.1:6379`` or ``ray://host:10001``, or
   ``"local"`` for a fresh instance on this machine): one task per job, one CPU each,
   scheduled by Ray over the whole cluster, so ``workers`` is not used. If Ray is already
@@ -26,6 +29,8 @@ import contextlib
 import multiprocessing as mp
 import socket
 from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import field
 from pathlib import Path
 from typing import Any
@@ -42,25 +47,44 @@ RAY_HELP = (
 )
 
 
+WORKER_DIED = (
+    "a worker process died before it finished its job ({reason}). From a script, put the "
+    "call under `if __name__ == \"__main__\":` (the workers are spawned and import the "
+    "main module) and pass only functions defined in an importable file (not typed at "
+    "`python -`); otherwise the worker was killed (out of memory?) or crashed: its own "
+    "message, if any, is above"
+)
+
 # Local pools outlive one map: a spawned worker takes about 1.7 s to start and import torch
 # and the simulator, and DAgger alone maps 7 times per driver. Kept per (workers,
 # initializer), ended at exit or when a map fails.
-_POOLS: dict[tuple[int, Callable[[], None] | None], Any] = {}
+_POOLS: dict[tuple[int, Callable[[], None] | None], ProcessPoolExecutor] = {}
 
 
-def _pool(workers: int, initializer: Callable[[], None] | None) -> Any:
+def _pool(workers: int, initializer: Callable[[], None] | None) -> ProcessPoolExecutor:
     key = (workers, initializer)
     if key not in _POOLS:
         ctx = mp.get_context("spawn")  # pygame/SDL state must not be forked
-        _POOLS[key] = ctx.Pool(workers, initializer=initializer)
+        _POOLS[key] = ProcessPoolExecutor(workers, mp_context=ctx, initializer=initializer)
     return _POOLS[key]
 
 
 def _drop_pool(workers: int, initializer: Callable[[], None] | None) -> None:
+    """End a pool now: queued jobs are cancelled and running ones stopped (a failed or
+    abandoned map, Ctrl-C), as ``multiprocessing.Pool.terminate`` did."""
     pool = _POOLS.pop((workers, initializer), None)
-    if pool is not None:
-        pool.terminate()
-        pool.join()
+    if pool is None:
+        return
+    # The executor has no terminate(): its processes (a private but long-stable attribute)
+    # are stopped by hand, or a running drive would go on to its end after the error.
+    processes = list(getattr(pool, "_processes", {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        with contextlib.suppress(Exception):
+            process.terminate()
+    for process in processes:
+        with contextlib.suppress(Exception):
+            process.join(5)
 
 
 @atexit.register
@@ -142,7 +166,10 @@ class Executor:
         pool = _pool(size, self.initializer)
         finished = False
         try:
-            yield from pool.imap(fn, jobs)
+            try:
+                yield from pool.map(fn, jobs)
+            except BrokenProcessPool as exc:
+                raise GazedriveError(WORKER_DIED.format(reason=exc or "no reason given")) from exc
             finished = True
         finally:
             if not finished:  # an error, Ctrl-C or a caller that stopped early: jobs still
