@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 
@@ -219,3 +220,36 @@ def test_evaluate_and_report_say_what_they_were_handed_instead_of_a_reproduction
         assert f"{folder}: {said}" in err and "runs/seed_<n>/<model>/" in err, err
         assert err.count("\n") == 1
     assert not (dataset / "eval").exists() and not (dataset / "report").exists()
+
+
+@pytest.mark.parametrize(
+    "damage, seen",
+    [
+        ("index", "meta/episodes.parquet: corrupt episode index"),
+        ("frames", "frames/ep_000001.npz: empty (0 bytes)"),
+        ("data", "data/ep_000002.parquet: missing"),
+        ("gaze", "gaze/ep_000000.parquet: empty (0 bytes)"),
+    ],
+)
+def test_info_says_what_it_sees_damaged_and_points_to_check(
+    tiny_dataset, tmp_path, capsys, damage, seen
+):
+    root = tmp_path / "ds"
+    shutil.copytree(tiny_dataset.root, root)
+    if damage == "gaze":
+        assert main(["gaze", "synth", str(root), "--no-progress"]) == 0
+    assert main(["info", str(root)]) == 0
+    assert "damaged" not in capsys.readouterr().out
+    if damage == "index":
+        (root / "meta" / "episodes.parquet").write_bytes(os.urandom(300))
+    elif damage == "frames":
+        (root / "frames" / "ep_000001.npz").write_bytes(b"")
+    elif damage == "data":
+        (root / "data" / "ep_000002.parquet").unlink()
+    else:
+        (root / "gaze" / "ep_000000.parquet").write_bytes(b"")
+    assert main(["info", str(root)]) == 1
+    printed = capsys.readouterr().out
+    assert "episodes     " in printed  # the summary is still given
+    assert "damaged      1 problem seen:" in printed and seen in printed
+    assert f"run `gazedrive check {root}` to read every file" in printed

@@ -4,9 +4,13 @@ from __future__ import annotations
 
 import argparse
 
+from pathlib import Path
+
 from gazedrive import constants as K
 from gazedrive.cli.common import verb_parser
+from gazedrive.data.folders import episode_name
 from gazedrive.data.reader import DatasetReader
+from gazedrive.errors import GazedriveError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -15,16 +19,44 @@ def register(sub: argparse._SubParsersAction) -> None:
         "info",
         help="summarise a dataset: episodes, frames, returns, laps, splits",
         description="Summarise a dataset folder from its index (fast: no frame is read; "
-        "`gazedrive check` reads every file).",
+        "`gazedrive check` reads every file). What it does see damaged (an unreadable "
+        "index, an episode file that is missing or empty) is listed after the summary, "
+        "which then exits 1.",
         epilog="examples:\n  gazedrive info runs/repro/data\n  gazedrive info runs/demo | head -3\n",
     )
     p.add_argument("dataset", help="folder written by `gazedrive collect`")
     p.set_defaults(func=run)
 
 
+def damage_seen(reader: DatasetReader) -> list[str]:
+    """What a summary can see is damaged without reading frames: the index, and episode
+    files (data, frames, gaze) that are missing or empty. ``check`` reads them all."""
+    problems = []
+    try:
+        reader.read_index()
+    except GazedriveError as exc:
+        problems.append(f"{exc} (the summary is computed from the episodes' own files)")
+    root = reader.root
+    for episode in reader.episode_indices():
+        name = episode_name(episode)
+        for sub, suffix in ((K.DATA_DIR, ".parquet"), (K.FRAMES_DIR, ".npz")):
+            path = root / sub / f"{name}{suffix}"
+            problems += _missing_or_empty(path, required=True)
+    for path in sorted((root / K.GAZE_DIR).glob("ep_*.parquet")):
+        problems += _missing_or_empty(path, required=False)
+    return problems
+
+
+def _missing_or_empty(path: Path, required: bool) -> list[str]:
+    if not path.is_file():
+        return [f"{path}: missing"] if required else []
+    return [f"{path}: empty (0 bytes)"] if path.stat().st_size == 0 else []
+
+
 def run(args: argparse.Namespace) -> int:
     reader = DatasetReader(args.dataset)
     eps = reader.episodes
+    problems = damage_seen(reader)
     print(f"dataset      {reader.root}")
     info = reader.dataset_info
     print(
@@ -33,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
     )
     if not len(eps):
         print("episodes     0")
-        return 0
+        return _report(problems, reader.root)
     print(
         f"episodes     {len(eps)}  (train {int((eps['split'] == K.SPLIT_TRAIN).sum())}, "
         f"test {int((eps['split'] == K.SPLIT_TEST).sum())})"
@@ -48,4 +80,14 @@ def run(args: argparse.Namespace) -> int:
     salmaps = sorted(p.name for p in (reader.root / K.SALMAPS_DIR).glob("*") if p.is_dir())
     print(f"gaze         {len(gaze)} episode streams")
     print(f"salmaps      {', '.join(salmaps) if salmaps else 'none'}")
-    return 0
+    return _report(problems, reader.root)
+
+
+def _report(problems: list[str], root: Path) -> int:
+    if not problems:
+        return 0
+    print(f"damaged      {len(problems)} problem{'s' * (len(problems) != 1)} seen:")
+    for problem in problems:
+        print(f"  {problem}")
+    print(f"run `gazedrive check {root}` to read every file")
+    return 1
