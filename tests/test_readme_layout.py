@@ -38,7 +38,9 @@ def package_lines(folder: Path, depth: int) -> list[str]:
     for path in modules:
         lines.append(f"{indent}- `{path.relative_to(SRC).as_posix()}`: {summary(path)}")
     for sub in sorted(p for p in folder.iterdir() if (p / "__init__.py").is_file()):
-        lines.append(f"{indent}- `{sub.relative_to(SRC).as_posix()}/`: {summary(sub / '__init__.py')}")
+        lines.append(
+            f"{indent}- `{sub.relative_to(SRC).as_posix()}/`: {summary(sub / '__init__.py')}"
+        )
         lines += package_lines(sub, depth + 1)
     return lines
 

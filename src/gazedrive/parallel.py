@@ -49,7 +49,7 @@ RAY_HELP = (
 
 WORKER_DIED = (
     "a worker process died before it finished its job ({reason}). From a script, put the "
-    "call under `if __name__ == \"__main__\":` (the workers are spawned and import the "
+    'call under `if __name__ == "__main__":` (the workers are spawned and import the '
     "main module) and pass only functions defined in an importable file (not typed at "
     "`python -`); otherwise the worker was killed (out of memory?) or crashed: its own "
     "message, if any, is above"
