@@ -7,14 +7,18 @@ function, so a stage's options sit beside the code that uses them.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
 import pkgutil
+import signal
 import sys
-from collections.abc import Sequence
+import threading
+from collections.abc import Iterator, Sequence
 
 from gazedrive import __version__
 from gazedrive.errors import GazedriveError
+from gazedrive.locks import FolderLock
 
 # `gazedrive --help` lists the verbs in pipeline order; any other verb module follows.
 VERB_ORDER = (
@@ -84,16 +88,51 @@ def _mark_parsers(parser: argparse.ArgumentParser) -> None:
                 _mark_parsers(child)
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (a batch scheduler's stop, `kill`), raised where Ctrl-C's KeyboardInterrupt
+    would be, so every clean-up that Ctrl-C runs (workers ended, Ray tasks cancelled, no
+    half-written file, the folder's lock released) runs for it too."""
+
+
+def _raise_terminated(signum: int, frame: object) -> None:
+    raise Terminated()
+
+
+@contextlib.contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """SIGTERM → :class:`Terminated` while a verb runs (main thread only: Python handles
+    signals there), the previous handler restored after it."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args, unknown = parser.parse_known_args(argv)
     if unknown:
         getattr(args, "_parser", parser).error(f"unrecognized arguments: {' '.join(unknown)}")
+    # A verb that writes a folder names it (`writes`): one writer per folder (gazedrive.locks).
+    writes = getattr(args, "writes", None)
+    folder = writes(args) if writes is not None else None
     try:
-        return int(args.func(args) or 0)
+        with sigterm_as_interrupt(), FolderLock(folder) if folder else contextlib.nullcontext():
+            return int(args.func(args) or 0)
     except GazedriveError as exc:
         print(f"gazedrive {args.verb}: error: {exc}", file=sys.stderr)
         return 2
+    except Terminated:
+        print(
+            f"gazedrive {args.verb}: terminated (SIGTERM); finished outputs are kept, and "
+            "running it again resumes where the verb resumes",
+            file=sys.stderr,
+        )
+        return 143  # 128 + SIGTERM, as a shell reports it
     except KeyboardInterrupt:
         print(f"gazedrive {args.verb}: interrupted; finished outputs are kept", file=sys.stderr)
         return 130

@@ -51,7 +51,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         p, resume="continue an interrupted collection", overwrite="replace an existing dataset"
     )
     add_no_progress(p)
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, writes=lambda args: args.out)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -37,7 +37,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_config_options(p, DaggerConfig)
     add_ray(p)
     add_no_progress(p)
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, writes=lambda args: args.out)
 
 
 def run(args: argparse.Namespace) -> int:

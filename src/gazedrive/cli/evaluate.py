@@ -41,7 +41,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("run_dir", help="reproduction folder (data/ and runs/)")
     add_config_options(p, EvaluateConfig, exclude=("samples",), options=FLAGS)
     add_ray(p)
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, writes=lambda args: f"{args.run_dir}/eval")
 
 
 def run(args: argparse.Namespace) -> int:

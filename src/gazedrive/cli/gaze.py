@@ -71,7 +71,7 @@ def _add_synth(verbs: argparse._SubParsersAction) -> None:
     s.add_argument("--episodes", type=int_list, help="only these episodes, e.g. 0,1,4")
     s.add_argument("--overwrite", action="store_true", help="replace existing gaze streams")
     s.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-    s.set_defaults(func=run_synth)
+    s.set_defaults(func=run_synth, writes=lambda args: args.dataset)
 
 
 def _add_import_ogama(verbs: argparse._SubParsersAction) -> None:
@@ -122,7 +122,7 @@ def _add_import_ogama(verbs: argparse._SubParsersAction) -> None:
         help="EventTime is relative to the trial start (OGAMA's convention, default) or absolute",
     )
     o.add_argument("--overwrite", action="store_true", help="replace existing gaze streams")
-    o.set_defaults(func=run_import)
+    o.set_defaults(func=run_import, writes=lambda args: args.episodes)
 
 
 def _add_record_tobii(verbs: argparse._SubParsersAction) -> None:
@@ -143,7 +143,7 @@ def _add_record_tobii(verbs: argparse._SubParsersAction) -> None:
         "--serial", default="", help="serial number of the tracker (default: the first found)"
     )
     t.add_argument("--overwrite", action="store_true", help="replace an existing gaze stream")
-    t.set_defaults(func=run_tobii)
+    t.set_defaults(func=run_tobii, writes=lambda args: args.dataset)
 
 
 def run_synth(args: argparse.Namespace) -> int:

@@ -44,7 +44,7 @@ def add_import_prolab(verbs: argparse._SubParsersAction) -> None:
         help="unit of Recording timestamp when its header gives none (current Pro Lab "
         "versions write [ms] or [μs] in the header)",
     )
-    pl.set_defaults(func=run_import_prolab)
+    pl.set_defaults(func=run_import_prolab, writes=lambda args: args.episodes)
 
 
 def add_import_eyelink(verbs: argparse._SubParsersAction) -> None:
@@ -73,7 +73,7 @@ def add_import_eyelink(verbs: argparse._SubParsersAction) -> None:
         default="mean",
         help="for binocular samples: the mean of the valid eyes (default) or one eye",
     )
-    el.set_defaults(func=run_import_eyelink)
+    el.set_defaults(func=run_import_eyelink, writes=lambda args: args.episodes)
 
 
 def _screen_options(p: argparse.ArgumentParser, key: str, key_help: str, markers: str) -> None:

@@ -21,7 +21,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 """,
     )
     p.add_argument("run_dir", help="folder evaluated by `gazedrive evaluate`")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, writes=lambda args: f"{args.run_dir}/report")
 
 
 def run(args: argparse.Namespace) -> int:

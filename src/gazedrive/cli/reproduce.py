@@ -70,7 +70,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "count redoes nothing). Default: the cores this process may use",
     )
     add_ray(p)
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, writes=lambda args: args.out)
 
 
 def _models(text: str) -> tuple[str, ...]:

@@ -56,7 +56,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--figure", metavar="FILE.png", help="also write the overlay figure here (a PNG file)"
     )
     add_no_progress(p)
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, writes=lambda args: args.dataset)
 
 
 def run(args: argparse.Namespace) -> int:

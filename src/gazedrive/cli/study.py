@@ -52,7 +52,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--out", help="study folder (default RUN_DIR/study; resumed if it exists)")
     add_config_options(f, FusionStudyConfig)
     add_no_progress(f)
-    f.set_defaults(func=run)
+    f.set_defaults(func=run, writes=lambda args: args.out or f"{args.root}/study")
 
 
 def run(args: argparse.Namespace) -> int:

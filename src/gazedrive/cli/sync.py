@@ -43,7 +43,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("dataset", help="dataset folder with gaze/ streams")
     add_config_options(p, SyncConfig, options=FLAGS)
     add_no_progress(p)
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, writes=lambda args: args.dataset)
 
 
 def run(args: argparse.Namespace) -> int:

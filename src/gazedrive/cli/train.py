@@ -70,7 +70,7 @@ def register(sub: argparse._SubParsersAction) -> None:
             overwrite="replace an existing run in --out",
         )
         add_no_progress(t, help="hide progress bars")
-        t.set_defaults(func=run)
+        t.set_defaults(func=run, writes=lambda args: args.out)
 
 
 def run(args: argparse.Namespace) -> int:
