@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 import math
+import os
+import shutil
+import zipfile
 
 import numpy as np
 import pytest
 
+from gazedrive.cli import main
 from gazedrive.data.salmaps import SalmapsReader
 from gazedrive.errors import GazedriveError
 from gazedrive.gaze.maps.central_bias import (
@@ -121,3 +125,34 @@ def test_salmaps_reader_errors_name_the_folder(tmp_path):
     (tmp_path / "salmaps" / "def456" / "config.json").write_text("{}")
     with pytest.raises(GazedriveError, match="no salmaps folder matches 'abc'"):
         SalmapsReader(tmp_path, "abc")
+
+
+def test_damaged_salmaps_stop_training_with_one_line_naming_the_file(
+    tiny_dataset, tmp_path, capsys
+):
+    """Maps written by the salmaps stage, their compressed bytes damaged: numpy raises
+    zlib.error as it reads them, which reaches training as the reader's one-line error."""
+    root = tmp_path / "ds"
+    shutil.copytree(tiny_dataset.root, root)
+    assert main(["gaze", "synth", str(root), "--no-progress"]) == 0
+    assert main(["sync", str(root), "--no-progress"]) == 0
+    assert main(["salmaps", str(root), "--no-progress"]) == 0
+    maps = SalmapsReader(root)
+    path = maps.folder / "ep_000000.npz"
+    with zipfile.ZipFile(path) as z:
+        member = z.getinfo("maps.npy")
+    assert member.compress_type == zipfile.ZIP_DEFLATED
+    raw = bytearray(path.read_bytes())
+    start = member.header_offset + 30 + len(member.filename) + len(member.extra) + 64
+    raw[start : start + 100] = os.urandom(100)
+    path.write_bytes(bytes(raw))
+    with pytest.raises(GazedriveError, match="corrupt saliency file") as info:
+        maps.load(0)
+    assert str(info.value).startswith(f"{path}: ") and "\n" not in str(info.value)
+    capsys.readouterr()
+    out = tmp_path / "run"
+    argv = ["train", "roadsal", "--data", str(root), "--out", str(out), "--epochs", "1"]
+    assert main([*argv, "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert f"{path}: corrupt saliency file" in err and err.count("\n") == 1, err
+    assert not out.exists()  # refused before the run folder was made

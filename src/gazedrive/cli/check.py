@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import struct
-import zlib
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -214,15 +212,7 @@ def check_salmaps(reader: DatasetReader, lengths: dict[int, int], problems: Prob
             if index not in lengths:
                 problems.add(f"{path}: episode {index} is not in the dataset (or unreadable)")
                 continue
-            problems.attempt(lambda i=index, m=maps, p=path: _load_maps(m, i, p, shape, lengths))
-
-
-def _load_maps(maps: Any, index: int, path: Path, shape: Any, lengths: dict[int, int]) -> None:
-    try:
-        maps.load(index, shape, lengths[index])
-    except (zlib.error, struct.error, NotImplementedError) as exc:
-        # a damaged deflate stream inside the npz, which SalmapsReader.load lets through
-        raise GazedriveError(f"{path}: corrupt saliency file ({exc})") from exc
+            problems.attempt(lambda i=index, m=maps: m.load(i, shape, lengths[i]))
 
 
 def _check_known_episode(path: Path, lengths: dict[int, int], problems: Problems) -> None:

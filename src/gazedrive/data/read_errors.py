@@ -23,6 +23,9 @@ NPZ_ERRORS = (
     TypeError,
 )
 PARQUET_ERRORS = (pa.ArrowException, OSError, ValueError, MemoryError, OverflowError)
+# ... and what decoding a parquet's JSON metadata adds: json's decode errors are ValueErrors,
+# a deeply nested document a RecursionError.
+PARQUET_JSON_ERRORS = (*PARQUET_ERRORS, RecursionError)
 # ... and what Table.to_pandas raises on damaged "pandas" schema metadata.
 TO_PANDAS_ERRORS = (
     *PARQUET_ERRORS,

@@ -8,7 +8,6 @@ evaluation, ``check``, the viewer and the ``salmaps`` verb all read through
 
 from __future__ import annotations
 
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -17,6 +16,7 @@ import numpy as np
 
 from gazedrive import constants as K
 from gazedrive.data.folders import CONFIG_FILE, episode_indices_in, episode_name, pick_config_folder
+from gazedrive.data.read_errors import NPZ_ERRORS, reason
 from gazedrive.errors import GazedriveError
 from gazedrive.io import read_json
 
@@ -75,8 +75,9 @@ class SalmapsReader:
                         f"{', '.join(SALMAP_KEYS)}"
                     )
                 arrays = {k: npz[k] for k in SALMAP_KEYS}
-        except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
-            raise GazedriveError(f"{path}: corrupt saliency file ({exc})") from exc
+        except NPZ_ERRORS as exc:
+            # the arrays decompress as they are read: damaged bytes raise zlib.error here
+            raise GazedriveError(f"{path}: corrupt saliency file ({reason(exc)})") from exc
         episode = SalmapEpisode(**arrays)
         check_salmaps(path, episode, frame_shape, length)
         return episode

@@ -26,6 +26,7 @@ import pyarrow.parquet as pq
 
 from gazedrive import constants as K
 from gazedrive.data.folders import episode_name
+from gazedrive.data.read_errors import PARQUET_JSON_ERRORS, reason
 from gazedrive.errors import GazedriveError
 from gazedrive.io import atomic_path
 
@@ -159,10 +160,10 @@ def read_stream_file(path: str | Path) -> GazeStream:
                 f"{path}: not a readable gazedrive gaze stream (no {META_NAME!r} metadata)"
             )
         meta = json.loads(raw)
-    except (pa.ArrowException, OSError, ValueError, RecursionError) as exc:
-        # ValueError: json's decode errors and pyarrow's odd files; RecursionError: deep JSON
-        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise GazedriveError(f"{path}: not a readable gazedrive gaze stream ({reason})") from exc
+    except PARQUET_JSON_ERRORS as exc:
+        raise GazedriveError(
+            f"{path}: not a readable gazedrive gaze stream ({reason(exc)})"
+        ) from exc
     if not isinstance(meta, dict):
         raise GazedriveError(f"{path}: metadata {META_NAME!r} is not a JSON object")
     missing = [c for c in (T_COL, X_COL, Y_COL, VALID_COL) if c not in names]

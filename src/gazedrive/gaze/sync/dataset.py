@@ -42,6 +42,7 @@ from tqdm import tqdm
 
 from gazedrive import constants as K
 from gazedrive.data.folders import episode_name, pick_config_folder
+from gazedrive.data.read_errors import TO_PANDAS_ERRORS, reason
 from gazedrive.data.reader import DatasetReader
 from gazedrive.errors import GazedriveError
 from gazedrive.gaze.stream import GazeStream, read_stream, stream_episodes
@@ -132,9 +133,8 @@ def load_sync(root: str | Path, sync_hash: str, episode: int) -> pd.DataFrame:
         raise GazedriveError(f"{path}: no synced gaze for episode {episode}; run gazedrive sync")
     try:
         table = pq.read_table(path).to_pandas()
-    except (pa.ArrowException, OSError, KeyError, TypeError, ValueError, IndexError) as exc:
-        # also damaged pandas metadata, which surfaces as a KeyError or TypeError
-        raise GazedriveError(f"{path}: corrupt sync file ({exc})") from exc
+    except TO_PANDAS_ERRORS as exc:  # also damaged pandas metadata
+        raise GazedriveError(f"{path}: corrupt sync file ({reason(exc)})") from exc
     _check_columns(table, path)
     return table
 
