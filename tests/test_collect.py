@@ -135,7 +135,7 @@ def test_existing_output_is_refused_and_kept(tmp_path):
     assert r.returncode == 2 and "--resume" in r.stderr and "--overwrite" in r.stderr
     assert (out / "frames" / "ep_000000.npz").read_bytes() == before
     r = run_cli("collect", "--episodes", "1", "--max-steps", "30", "--out", str(out), "--resume")
-    assert r.returncode == 2 and "max_steps" in r.stderr
+    assert r.returncode == 2 and "--max-steps 20 → 30" in r.stderr
     other = tmp_path / "notes"
     other.mkdir()
     (other / "thesis.txt").write_text("precious")

@@ -106,7 +106,7 @@ def test_a_dagger_round_appends_oracle_labelled_episodes_that_training_reads(
     again = dagger(speed_driver, out, DaggerConfig(**TINY, curve_tracks=1, workers=2), False)
     assert again == saved and len(dagger_episodes(DatasetReader(out / "data"))) == 2
     longer = DaggerConfig(**{**TINY, "max_steps": 50}, curve_tracks=1, workers=1)
-    with pytest.raises(GazedriveError, match=r"max_steps 40 \(now 50\); use the original"):
+    with pytest.raises(GazedriveError, match=r"--max-steps 40 → 50; use the original"):
         dagger(speed_driver, out, longer, False)
     before = sorted(p.name for p in speed_driver.parent.iterdir())
     with pytest.raises(GazedriveError, match="is not a DAgger run"):

@@ -155,8 +155,8 @@ def test_a_study_resumes_only_with_the_settings_its_runs_were_trained_with(repro
     stamp = (run / "weights.safetensors").stat().st_mtime_ns
     saved = (out / "config.json").read_text()
     refused = {
-        "epochs 1 (now 2)": {"epochs": 2},
-        "batch_size 64 (now 8), speed_input True (now False)": {
+        "--epochs 1 → 2": {"epochs": 2},
+        "--batch-size 64 → 8, speed_input True → False": {
             "batch_size": 8,
             "speed_input": False,
         },
@@ -167,7 +167,7 @@ def test_a_study_resumes_only_with_the_settings_its_runs_were_trained_with(repro
             study_fusion(reproduction, out, config, False)
     other = tmp_path / "other_repro"  # another reproduction (here: of the same data)
     shutil.copytree(reproduction, other, symlinks=True)
-    with pytest.raises(GazedriveError, match=re.escape(f"root '{reproduction}' (now '{other}')")):
+    with pytest.raises(GazedriveError, match=re.escape(f"RUN_DIR '{reproduction}' → '{other}'")):
         study_fusion(other, out, FusionStudyConfig(**tiny, max_steps=30), False)
     assert (out / "config.json").read_text() == saved
     # Other closed-loop sizes drive the kept runs again, without training them again.
@@ -194,7 +194,7 @@ def test_a_study_resumes_only_with_the_settings_its_runs_were_trained_with(repro
     # with is caught at the run.
     claimed = json.loads((out / "config.json").read_text())
     (out / "config.json").write_text(json.dumps({**claimed, "epochs": 2}))
-    with pytest.raises(GazedriveError, match=r"model1/config\.json: trained with .*epochs 1"):
+    with pytest.raises(GazedriveError, match=r"model1/config\.json: trained with .*--epochs 1 → 2"):
         study_fusion(reproduction, out, FusionStudyConfig(**{**tiny, "epochs": 2}), False)
     # A folder that is not a study is never written to.
     before = sorted(p.name for p in run.iterdir())

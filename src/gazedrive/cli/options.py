@@ -41,6 +41,8 @@ import typing
 from collections.abc import Iterable, Mapping
 from typing import Any, TypeVar
 
+from gazedrive.config import bounds_text as config_bounds_text
+from gazedrive.config import check_bounds, option_flag
 from gazedrive.errors import GazedriveError
 
 C = TypeVar("C")
@@ -201,10 +203,8 @@ def _default(f: dataclasses.Field) -> Any:
 
 def _spec(where: str, f: dataclasses.Field, hint: Any, meta: Mapping[str, Any]) -> OptionSpec:
     kind, sequence, length = _unwrap(hint, where)
-    flag = meta.get("flag")
-    if flag is None:
-        kebab = f.name.replace("_", "-")
-        flag = f"--no-{kebab}" if kind is bool and _default(f) is True else f"--{kebab}"
+    # the verb's metadata (``options=``) may name another flag than the field's own
+    flag = meta.get("flag") or option_flag(f)
     if meta.get("scale") is not None and kind is not float:
         raise TypeError(f"{where}: scale applies to float fields only")
     bounds = meta.get("range")
@@ -272,23 +272,17 @@ def _check(spec: OptionSpec, value: Any) -> None:
             str(value) if len(str(value)) <= 30 else f"{str(value)[:12]}…({len(str(value))} digits)"
         )
         raise GazedriveError(f"{spec.flag} {text}: {spec.name} must fit in 64 bits")
-    if spec.positive and value <= 0:
-        raise GazedriveError(f"{spec.flag} {value:g}: expected a number > 0")
-    if spec.range is not None:
-        low, high = spec.range
-        if (low is not None and value < low) or (high is not None and value > high):
-            raise GazedriveError(f"{spec.flag} {value:g}: expected {bounds_text(spec)}")
+    try:
+        check_bounds(
+            spec.flag, value, whole=spec.kind is int, positive=spec.positive, bounds=spec.range
+        )
+    except ValueError as exc:
+        raise GazedriveError(str(exc)) from None
 
 
 def bounds_text(spec: OptionSpec) -> str:
     """``a whole number in [0, 39]``, ``a number ≥ 0``: what a ranged option accepts."""
-    what = "a whole number" if spec.kind is int else "a number"
-    low, high = spec.range or (None, None)
-    if low is not None and high is not None:
-        return f"{what} in [{low:g}, {high:g}]"
-    if low is not None:
-        return f"{what} ≥ {low:g}"
-    return f"{what} ≤ {high:g}" if high is not None else what
+    return config_bounds_text(spec.range, spec.kind is int)
 
 
 def _whole(text: str) -> int:

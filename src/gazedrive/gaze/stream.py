@@ -25,6 +25,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from gazedrive import constants as K
+from gazedrive.config import ResumeRule, check_resume
 from gazedrive.data.folders import episode_name
 from gazedrive.data.read_errors import PARQUET_JSON_ERRORS, reason
 from gazedrive.errors import GazedriveError
@@ -255,13 +256,19 @@ def refuse_mixed_sources(root: str | Path, episodes: list[int], config: Any) -> 
         return
     try:
         saved = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
+    except (OSError, ValueError, RecursionError):  # unreadable: it describes no stream
         saved = None
-    now = json.loads(json.dumps({"config": type(config).__name__, **config.to_dict()}))
-    if saved != now:
-        shown = ", ".join(map(str, others[:5])) + (", ..." if len(others) > 5 else "")
-        raise GazedriveError(
-            f"{path}: episode(s) {shown} hold gaze of another source or settings; writing "
-            f"episode(s) {', '.join(map(str, episodes))} with these would mix them under one "
-            "config; use the same source and settings, or write every episode with --overwrite"
-        )
+    now = {"config": type(config).__name__, **config.to_dict()}
+    shown = ", ".join(map(str, others[:5])) + (", ..." if len(others) > 5 else "")
+    # Not a resume of one run but the same question: may these settings join the folder's?
+    # Exactly its config, every key (the file must describe every stream it covers).
+    rule = ResumeRule(
+        "gaze",
+        missing="differs",
+        option_names={"config": "source"},
+        refusal=f"episode(s) {shown} hold gaze of another source or settings",
+        hint=f"writing episode(s) {', '.join(map(str, episodes))} with these would mix them "
+        "under one config; use the same source and settings, or write every episode with "
+        "--overwrite",
+    )
+    check_resume(path, saved if isinstance(saved, dict) else {}, now, rule)

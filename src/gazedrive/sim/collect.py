@@ -14,7 +14,7 @@ import pandas as pd
 from tqdm import tqdm
 
 from gazedrive import constants as K
-from gazedrive.config import StageConfig
+from gazedrive.config import ResumeRule, StageConfig, check_resume, option_names
 from gazedrive.data.episode import Episode
 from gazedrive.data.folders import episode_indices_in, episode_name
 from gazedrive.data.info import DatasetInfo
@@ -166,6 +166,16 @@ def _collect_one(args: tuple[dict, str, int]) -> dict:
     return {"episode": episode, "frames": len(ep.table), **ep.meta}
 
 
+# More episodes may be added on resume (and --episodes may name fewer than it holds);
+# anything else would mix two kinds of data in one dataset.
+COLLECT_RESUME = ResumeRule(
+    "collect",
+    ignored=frozenset({"episodes"}),
+    option_names=option_names(CollectConfig, exclude=("oracle",)),
+    hint="use the original ones or --overwrite",
+)
+
+
 def prepare_output(out: Path, config: CollectConfig, resume: bool, overwrite: bool) -> list[int]:
     """Check the output folder and return the episode indices still to record."""
     info_path = out / K.META_DIR / K.INFO_FILE
@@ -210,15 +220,7 @@ def _check_resumable(info_path: Path, config: CollectConfig) -> None:
         previous = DatasetInfo.read(info_path.parent.parent).collect
     except GazedriveError as exc:
         raise GazedriveError(f"cannot resume: {exc}") from exc
-    # More episodes may be added on resume; anything else would mix two kinds of data.
-    mine = {k: v for k, v in config.to_dict().items() if k != "episodes"}
-    theirs = {k: v for k, v in previous.items() if k != "episodes"}
-    differ = sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))
-    if differ:
-        raise GazedriveError(
-            f"{info_path}: cannot resume with different settings ({', '.join(differ)}); "
-            "use the original ones or --overwrite"
-        )
+    check_resume(info_path, previous, config.to_dict(), COLLECT_RESUME)
 
 
 def simulator_info(camera: str, frame_size: int, **extra) -> DatasetInfo:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from gazedrive.config import check_resume_settings
+from gazedrive.config import ResumeRule, check_resume
 from gazedrive.errors import GazedriveError
 from gazedrive.io import read_json
 from gazedrive.models.run_info import CONFIG_FILE
@@ -18,6 +18,16 @@ from gazedrive.models.run_info import CONFIG_FILE
 # match, not what may change, so a setting added or dropped later does not lock old studies.
 TRAINING_SETTINGS = ("epochs", "batch_size", "speed_input")
 MUST_MATCH = ("root", *TRAINING_SETTINGS)
+# As `gazedrive study fusion` takes them (FusionStudyConfig's fields; this module is below it).
+OPTION_NAMES = {"root": "RUN_DIR", "epochs": "--epochs", "batch_size": "--batch-size"}
+STUDY_RESUME = ResumeRule("fusion study", must_match=MUST_MATCH, option_names=OPTION_NAMES)
+# Each run the study kept must have been trained as the study trains.
+TRAINED_RUN = ResumeRule(
+    "fusion study",
+    must_match=TRAINING_SETTINGS,
+    option_names=OPTION_NAMES,
+    refusal="trained with other settings than the study's",
+)
 
 
 def check_study_folder(out: Path, settings: dict) -> dict:
@@ -36,13 +46,7 @@ def check_study_folder(out: Path, settings: dict) -> dict:
     # relative to the working directory (as train.config.absolute_paths reads such names).
     same_root = os.path.realpath(saved.get("root", "")) == os.path.realpath(settings["root"])
     before = {**saved, "root": settings["root"] if same_root else saved.get("root")}
-    check_resume_settings(
-        path,
-        {k: before.get(k) for k in MUST_MATCH},
-        {k: settings[k] for k in MUST_MATCH},
-        "fusion study",
-        free=(),
-    )
+    check_resume(path, before, settings, STUDY_RESUME)
     return saved
 
 
@@ -50,11 +54,4 @@ def check_trained_run(run: Path, settings: dict) -> None:
     """A run kept from an earlier sitting was trained as this study trains (a study resumed
     with other settings before they were checked may hold runs its config.json denies)."""
     path = run / CONFIG_FILE
-    saved = read_json(path, "a run's config")
-    wrong = [k for k in TRAINING_SETTINGS if saved.get(k) != settings[k]]
-    if wrong:
-        was = ", ".join(f"{k} {saved.get(k)!r} (the study's {settings[k]!r})" for k in wrong)
-        raise GazedriveError(
-            f"{path}: trained with other settings than the study's: {was}; use the "
-            "original ones or another --out"
-        )
+    check_resume(path, read_json(path, "a run's config"), settings, TRAINED_RUN)

@@ -14,59 +14,29 @@ from typing import Any
 
 import torch
 
-from gazedrive.models.attention import FUSIONS, TRAINING_ONLY_FUSIONS
-from gazedrive.models.losses import LOSS1_KINDS
+from gazedrive.models.attention import TRAINING_ONLY_FUSIONS
 from gazedrive.train.defaults import (
-    MAX_DECAY,
-    MAX_LOSS_WEIGHT,
-    MAX_LR,
-    PRECISIONS,
     TASK_DEFAULTS,
     TASKS,
-    TRAIN_INPUTS,
 )
 from gazedrive.train.options import TrainOptions
 from gazedrive.train.precision import resolve_precision
-from gazedrive.train.schedules import OPTIMIZERS
 
 
 @dataclass(frozen=True)
 class TrainConfig(TrainOptions):
     def __post_init__(self) -> None:
+        # Each field's own bounds (choices, positive, range) are its metadata's, checked by
+        # StageConfig before this; here the bounds no inclusive range says (an open end) and
+        # the rules across fields.
         checks = [
-            (self.task in TASKS, f"task must be one of {', '.join(TASKS)}, got {self.task!r}"),
-            (self.optimizer in OPTIMIZERS, f"optimizer must be one of {', '.join(OPTIMIZERS)}"),
-            (self.select in ("best", "last"), f"select must be best or last, got {self.select!r}"),
-            (self.precision in PRECISIONS, f"precision must be one of {', '.join(PRECISIONS)}"),
-            (self.loss1 in LOSS1_KINDS, f"loss1 must be one of {', '.join(LOSS1_KINDS)}"),
-            (self.epochs >= 1, f"epochs must be ≥ 1, got {self.epochs}"),
-            (self.history >= 1, f"history must be ≥ 1, got {self.history}"),
-            (self.history_stride >= 1, f"history_stride must be ≥ 1, got {self.history_stride}"),
-            (self.batch_size >= 1, f"batch_size must be ≥ 1, got {self.batch_size}"),
-            (self.eval_batch_size >= 1, "eval_batch_size must be ≥ 1"),
             (math.isfinite(self.lr) and self.lr > 0, f"lr must be > 0, got {self.lr}"),
-            (self.lr <= MAX_LR, f"lr must be ≤ {MAX_LR:g}, got {self.lr}"),
-            (self.seed >= 0 and self.split_seed >= 0, "seed and split_seed must be ≥ 0"),
             (0 <= self.momentum < 1, f"momentum must be in [0, 1), got {self.momentum}"),
-            (
-                0 <= self.decay <= MAX_DECAY,
-                f"decay must be in [0, {MAX_DECAY:g}], got {self.decay}",
-            ),
             (0 < self.val_fraction < 1, f"val_fraction must be in (0, 1), got {self.val_fraction}"),
-            (self.lambda1 >= 0 and self.lambda2 > 0, "need lambda1 ≥ 0 and lambda2 > 0"),
-            (
-                max(self.lambda1, self.lambda2, self.speed_loss_weight, self.coverage_weight)
-                <= MAX_LOSS_WEIGHT,
-                f"loss weights (lambda1, lambda2, speed_loss_weight, coverage_weight) must be "
-                f"≤ {MAX_LOSS_WEIGHT:g}",
-            ),
+            (self.lambda2 > 0, f"lambda2 must be > 0, got {self.lambda2}"),
             (
                 0 <= self.roadsal_floor < 1,
                 f"roadsal_floor must be in [0, 1), got {self.roadsal_floor}",
-            ),
-            (
-                math.isfinite(self.speed_loss_weight) and self.speed_loss_weight >= 0,
-                "speed_loss_weight must be a finite number ≥ 0",
             ),
             (
                 self.optimizer == "keras_sgd" or self.decay == 0,
@@ -94,15 +64,9 @@ class TrainConfig(TrainOptions):
 
     def _check_fusion(self) -> None:
         checks = [
-            (self.input in TRAIN_INPUTS, f"input must be one of {', '.join(TRAIN_INPUTS)}"),
-            (self.fusion in FUSIONS, f"fusion must be one of {', '.join(FUSIONS)}"),
             (
                 0.0 <= self.fusion_floor < 1.0,
                 f"fusion_floor must be in [0, 1), got {self.fusion_floor}",
-            ),
-            (
-                math.isfinite(self.coverage_weight) and self.coverage_weight >= 0,
-                "coverage_weight must be a finite number ≥ 0",
             ),
             (
                 0.0 < self.gaze_keep_min <= 1.0,

@@ -41,7 +41,7 @@ from pathlib import Path
 from typing import Any
 
 from gazedrive import constants as K
-from gazedrive.config import check_resume_settings
+from gazedrive.config import check_resume
 from gazedrive.data.folders import episode_name
 from gazedrive.data.reader import DatasetReader
 from gazedrive.data.writer import rebuild_index
@@ -52,7 +52,7 @@ from gazedrive.models.pipeline import RunPolicy
 from gazedrive.models.run_info import CONFIG_FILE, RunInfo
 from gazedrive.parallel import require_ray
 from gazedrive.sim.lockstep import DriveSpec, run_groups, summarise
-from gazedrive.train.dagger_config import CURVE_SEED_BASE, DaggerConfig
+from gazedrive.train.dagger_config import CURVE_SEED_BASE, DAGGER_RESUME, DaggerConfig
 
 EPISODE_BASE = 100_000  # DAgger episodes are numbered from here, round·1000 + drive
 RUN_FILES = (CONFIG_FILE, WEIGHTS_FILE, ATTENTION_FILE, "metrics.jsonl")
@@ -124,8 +124,7 @@ def dagger(
         )
     if state is not None:
         _check_base(state_path, state, base_run)
-        # a resume may change only the worker count (the drives do not depend on it)
-        check_resume_settings(state_path, state["config"], config.to_dict(), "DAgger")
+        check_resume(state_path, state["config"], config.to_dict(), DAGGER_RESUME)
     if state is None:
         state = _start(base_run, out, base, config, progress, ray)
         write_json(state_path, state)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from gazedrive.config import StageConfig
+from gazedrive.config import ResumeRule, StageConfig, option_names
 from gazedrive.parallel import workers_field
 from gazedrive.sim.env import ROAD_HALF_WIDTH
 
@@ -67,3 +67,10 @@ class DaggerConfig(StageConfig):
 
     def track_seed(self, round_: int, drive: int) -> int:
         return DAGGER_SEED_BASE + self.seed * 10_000 + round_ * 100 + drive
+
+
+# A DAgger folder resumes with any worker count (the drives do not depend on it) and
+# nothing else changed.
+DAGGER_RESUME = ResumeRule(
+    "DAgger", ignored=frozenset({"workers"}), option_names=option_names(DaggerConfig)
+)

@@ -29,6 +29,7 @@ import torch
 from tqdm import tqdm
 
 from gazedrive import machine
+from gazedrive.config import ResumeRule, check_resume, option_names
 from gazedrive.data import datasets as D
 from gazedrive.data.folders import CONFIG_FILE  # one name for run and stage configs
 from gazedrive.errors import GazedriveError
@@ -38,6 +39,7 @@ from gazedrive.train import checkpoint as C
 from gazedrive.train import distributed
 from gazedrive.train.config import TrainConfig, absolute_paths
 from gazedrive.train.distributed import DistContext
+from gazedrive.train.options import TrainOptions
 from gazedrive.train.schedules import ComputeCopy, make_optimizer
 from gazedrive.train.tasks import Task, make_task
 
@@ -245,22 +247,21 @@ def prepare_run(run: Path, resume: bool, overwrite: bool, ctx: DistContext) -> N
         run.mkdir(parents=True, exist_ok=True)
 
 
-# Options that may differ between a run and its --resume (they do not change the result).
-RESUMABLE_CHANGES = {"epochs"}
+# A run resumes with more (or fewer) --epochs, which do not change the epochs already trained;
+# an option its checkpoint lacks predates that option: the run used its default.
+TRAIN_RESUME = ResumeRule(
+    "training",
+    ignored=frozenset({"epochs"}),
+    missing="default",
+    option_names=option_names(TrainOptions, exclude=("task", "world_size")),
+    hint="use the original ones or train into another --out",
+)
 
 
 def check_resume_config(run: Path, saved: dict[str, Any], config: TrainConfig) -> None:
-    now = config.to_dict()
-    saved = absolute_paths(saved)  # a run saved before folders were stored absolute
-    # A key the saved config lacks predates that option: the run used its default.
-    changed = sorted(
-        k for k in now if k not in RESUMABLE_CHANGES and k in saved and saved[k] != now[k]
-    )
-    if changed:
-        details = ", ".join(f"{k}: {saved.get(k)!r} → {now[k]!r}" for k in changed)
-        raise GazedriveError(
-            f"{run / C.CHECKPOINT_DIR}: cannot resume with a different config ({details})"
-        )
+    """Refuse to continue ``run``'s checkpoint with another config; a run saved before
+    folders were stored absolute names them relative to where it was trained from."""
+    check_resume(run / C.CHECKPOINT_DIR, absolute_paths(saved), config.to_dict(), TRAIN_RESUME)
 
 
 def run_description(config: TrainConfig, task: Task) -> dict[str, Any]:

@@ -19,6 +19,7 @@ from gazedrive.train.defaults import (
     MAX_LOSS_WEIGHT,
     MAX_LR,
     PRECISIONS,
+    TASKS,
     TRAIN_INPUTS,
 )
 from gazedrive.train.schedules import OPTIMIZERS
@@ -26,7 +27,12 @@ from gazedrive.train.schedules import OPTIMIZERS
 
 @dataclass(frozen=True)
 class TrainOptions(StageConfig):
-    task: str = field(metadata={"help": "roadsal, driver or autotasksal (the subcommand)"})
+    task: str = field(
+        metadata={
+            "help": "roadsal, driver, autotasksal or salfcn (the subcommand)",
+            "choices": TASKS,
+        }
+    )
     data: str = field(metadata={"help": "dataset folder (from `gazedrive collect`)"})
     input: str = field(
         default="raw",
