@@ -25,7 +25,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from gazedrive import constants as K
+from gazedrive.config import ResumeRule, check_resume
 from gazedrive.data.folders import episode_name
+from gazedrive.data.read_errors import PARQUET_JSON_ERRORS, reason
 from gazedrive.errors import GazedriveError
 from gazedrive.io import atomic_path
 
@@ -159,10 +161,10 @@ def read_stream_file(path: str | Path) -> GazeStream:
                 f"{path}: not a readable gazedrive gaze stream (no {META_NAME!r} metadata)"
             )
         meta = json.loads(raw)
-    except (pa.ArrowException, OSError, ValueError, RecursionError) as exc:
-        # ValueError: json's decode errors and pyarrow's odd files; RecursionError: deep JSON
-        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise GazedriveError(f"{path}: not a readable gazedrive gaze stream ({reason})") from exc
+    except PARQUET_JSON_ERRORS as exc:
+        raise GazedriveError(
+            f"{path}: not a readable gazedrive gaze stream ({reason(exc)})"
+        ) from exc
     if not isinstance(meta, dict):
         raise GazedriveError(f"{path}: metadata {META_NAME!r} is not a JSON object")
     missing = [c for c in (T_COL, X_COL, Y_COL, VALID_COL) if c not in names]
@@ -254,13 +256,19 @@ def refuse_mixed_sources(root: str | Path, episodes: list[int], config: Any) -> 
         return
     try:
         saved = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
+    except (OSError, ValueError, RecursionError):  # unreadable: it describes no stream
         saved = None
-    now = json.loads(json.dumps({"config": type(config).__name__, **config.to_dict()}))
-    if saved != now:
-        shown = ", ".join(map(str, others[:5])) + (", ..." if len(others) > 5 else "")
-        raise GazedriveError(
-            f"{path}: episode(s) {shown} hold gaze of another source or settings; writing "
-            f"episode(s) {', '.join(map(str, episodes))} with these would mix them under one "
-            "config; use the same source and settings, or write every episode with --overwrite"
-        )
+    now = {"config": type(config).__name__, **config.to_dict()}
+    shown = ", ".join(map(str, others[:5])) + (", ..." if len(others) > 5 else "")
+    # Not a resume of one run but the same question: may these settings join the folder's?
+    # Exactly its config, every key (the file must describe every stream it covers).
+    rule = ResumeRule(
+        "gaze",
+        missing="differs",
+        option_names={"config": "source"},
+        refusal=f"episode(s) {shown} hold gaze of another source or settings",
+        hint=f"writing episode(s) {', '.join(map(str, episodes))} with these would mix them "
+        "under one config; use the same source and settings, or write every episode with "
+        "--overwrite",
+    )
+    check_resume(path, saved if isinstance(saved, dict) else {}, now, rule)
