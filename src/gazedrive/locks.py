@@ -145,6 +145,14 @@ class FolderLock:
     def acquire(self) -> FolderLock:
         if not self.target.parent.is_dir() or (self.folder.exists() and not self.folder.is_dir()):
             return self  # a file where a folder should be: the verb itself says so
+        writable = self.folder if self.folder.exists() else self.target.parent
+        if not os.access(writable, os.W_OK):
+            raise GazedriveError(
+                f"{writable}: read-only (this process may not write there); a writing verb "
+                "needs a folder it may write: copy the data somewhere writable, or give an "
+                "output folder elsewhere (readers such as info, check and view work on "
+                "read-only data)"
+            )
         self._check_others()
         temp = self.path.with_name(f"{self.path.name}.{os.getpid()}.tmp")
         try:

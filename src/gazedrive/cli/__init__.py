@@ -8,13 +8,16 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import errno
 import importlib
 import os
 import pkgutil
+import shutil
 import signal
 import sys
 import threading
 from collections.abc import Iterator, Sequence
+from pathlib import Path
 
 from gazedrive import __version__
 from gazedrive.errors import GazedriveError
@@ -112,6 +115,29 @@ def sigterm_as_interrupt() -> Iterator[None]:
         signal.signal(signal.SIGTERM, previous)
 
 
+def disk_full(exc: BaseException) -> OSError | None:
+    """The ENOSPC error behind ``exc`` (itself, or what it was raised from), if any: a
+    worker's, a writer's, or one a library wrapped in its own exception."""
+    seen = 0
+    while exc is not None and seen < 20:
+        if isinstance(exc, OSError) and exc.errno == errno.ENOSPC:
+            return exc
+        exc, seen = exc.__cause__ or exc.__context__, seen + 1
+    return None
+
+
+def disk_full_message(error: OSError, folder: str | None) -> str:
+    """One line: where the disk filled, how much is free there now, how to go on."""
+    where = Path(error.filename or folder or ".")
+    probe = next((p for p in (where, *where.parents) if p.exists()), Path("."))
+    free = shutil.disk_usage(probe).free
+    return (
+        f"{where}: no space left on the device ({free / 2**20:.1f} MiB free there now); what "
+        "was complete is kept. Free some space, then run the same command again: it resumes "
+        "(collect and train with --resume)"
+    )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args, unknown = parser.parse_known_args(argv)
@@ -126,6 +152,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     except GazedriveError as exc:
         print(f"gazedrive {args.verb}: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # `gazedrive info DS | head`: the reader left; no traceback
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # Python flushes stdout at exit: not to the pipe
+        return 141  # 128 + SIGPIPE, as a shell reports it
+    except Exception as exc:  # a full disk anywhere, even deep in a worker: one line too
+        full = disk_full(exc)
+        if full is None:
+            raise
+        print(f"gazedrive {args.verb}: error: {disk_full_message(full, folder)}", file=sys.stderr)
+        return 2
     except Terminated:
         print(
             f"gazedrive {args.verb}: terminated (SIGTERM); finished outputs are kept, and "
@@ -136,10 +172,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"gazedrive {args.verb}: interrupted; finished outputs are kept", file=sys.stderr)
         return 130
-    except BrokenPipeError:  # `gazedrive info DS | head`: the reader left; no traceback
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())  # Python flushes stdout at exit: not to the pipe
-        return 141  # 128 + SIGPIPE, as a shell reports it
 
 
 if __name__ == "__main__":

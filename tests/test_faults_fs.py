@@ -1,0 +1,96 @@
+"""A full disk and read-only data, on real small filesystems (tmpfs mounted by the test).
+
+Mounting needs root and a kernel that lets this container mount tmpfs; where it cannot, the
+tests are skipped with the reason. How a full disk is recognised behind a library's own
+exception is checked everywhere, on a real ENOSPC from /dev/full.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import uuid
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from gazedrive.cli import disk_full, disk_full_message, main
+from gazedrive.data.reader import DatasetReader
+
+
+def _mount(point: Path, options: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", options, "none", str(point)], capture_output=True, text=True
+    )
+
+
+@pytest.fixture
+def small_fs(tmp_path) -> Iterator[Path]:
+    """A fresh tmpfs of 1 MiB at a folder of its own, unmounted afterwards."""
+    point = tmp_path / f"fs_{uuid.uuid4().hex[:6]}"
+    point.mkdir()
+    if shutil.which("mount") is None:
+        pytest.skip("no mount command on this machine")
+    done = _mount(point, "size=1m")
+    if done.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {done.stderr.strip() or done.returncode}")
+    try:
+        yield point
+    finally:
+        subprocess.run(["umount", "-l", str(point)], capture_output=True)
+
+
+def remount(point: Path, options: str) -> None:
+    done = subprocess.run(
+        ["mount", "-o", f"remount,{options}", str(point)], capture_output=True, text=True
+    )
+    assert done.returncode == 0, done.stderr
+
+
+def test_collect_onto_a_full_disk_says_so_in_one_line_and_resume_finishes(small_fs, capsys):
+    out = small_fs / "ds"
+    argv = ["collect", "--out", str(out), "--episodes", "8", "--max-steps", "300"]
+    argv += ["--no-progress", "--workers", "2"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err  # one line, no traceback
+    assert "no space left on the device" in err and "MiB free there now" in err
+    assert "run the same command again" in err and "--resume" in err
+    # What was complete is complete: every episode that has its data file reads whole.
+    remount(small_fs, "size=64m")
+    assert main([*argv, "--resume"]) == 0
+    assert DatasetReader(out).episode_indices() == list(range(8))
+    assert main(["check", str(out)]) == 0
+
+
+def test_read_only_data_is_refused_by_writers_and_read_by_readers(tiny_dataset, small_fs, capsys):
+    root = small_fs / "ds"
+    remount(small_fs, "size=64m")
+    shutil.copytree(tiny_dataset.root, root)
+    remount(small_fs, "ro")
+    for argv in (["gaze", "synth", str(root)], ["sync", str(root)], ["salmaps", str(root)]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and f"{root}: read-only" in err, err
+    assert main(["info", str(root)]) == 0
+    assert main(["check", str(root)]) == 0
+    page = small_fs.parent / "page.html"
+    assert main(["view", str(root), "--episode", "0", "--out", str(page)]) == 0
+    assert page.is_file()
+
+
+def test_a_full_disk_is_found_behind_the_exception_a_library_wraps_it_in(tmp_path):
+    try:
+        try:
+            with open("/dev/full", "w") as fh:  # the kernel's always-full device: real ENOSPC
+                fh.write("x")
+                fh.flush()
+        except OSError as inner:
+            raise RuntimeError("safetensors: failed to write") from inner
+    except RuntimeError as outer:
+        found = disk_full(outer)
+    assert found is not None and found.errno == 28
+    message = disk_full_message(OSError(28, "No space left", str(tmp_path / "a" / "b.npz")), None)
+    assert message.startswith(f"{tmp_path / 'a' / 'b.npz'}: no space left on the device (")
+    assert disk_full(ValueError("no")) is None
