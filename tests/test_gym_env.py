@@ -16,13 +16,13 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import gazedrive
+from gazedrive.data.frames import mask_hud
 from gazedrive.gaze.synth.episodes import SynthGazeConfig, synthesize
 from gazedrive.gaze.synth.online import make_env
 from gazedrive.gaze.synth.road import KINDS
 from gazedrive.sim.base import CarState
 from gazedrive.sim.camera import TopDownCamera
 from gazedrive.sim.collect import CollectConfig, record_episode
-from gazedrive.sim.env import mask_hud
 from gazedrive.sim.gym_env import CarRacingCameraEnv
 from gazedrive.sim.lockstep import DriveGroup, DriveSpec, run_groups
 from gazedrive.sim.oracle import OracleParams, PurePursuitOracle

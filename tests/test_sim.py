@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from fixtures.colors import is_grass, is_road
+from gazedrive.data.frames import mask_hud
 from gazedrive.sim.camera import FULL_ZOOM, TopDownCamera, zoom_at
-from gazedrive.sim.env import CarRacingSimulator, mask_hud
+from gazedrive.sim.env import CarRacingSimulator
 from gazedrive.sim.oracle import OracleParams, PurePursuitOracle
 
 

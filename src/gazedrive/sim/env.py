@@ -13,7 +13,6 @@ import numpy as np
 from gymnasium.envs.box2d.car_racing import CarRacing
 from gymnasium.wrappers import OrderEnforcing, TimeLimit
 
-from gazedrive.data.frames import mask_hud
 from gazedrive.sim.base import CarState, StepResult
 from gazedrive.sim.camera import TopDownCamera, zoom_at
 
@@ -51,13 +50,6 @@ def make_world_only_env(max_steps: int = DEFAULT_MAX_STEPS) -> gym.Env:
     if max_steps <= 0:
         raise ValueError(f"max_steps must be a positive number of steps, got {max_steps}")
     return TimeLimit(OrderEnforcing(WorldOnlyCarRacing()), max_episode_steps=max_steps)
-
-
-class HudMask(gym.ObservationWrapper):
-    """Observation wrapper that blanks the HUD for learning inputs (the recorder keeps it)."""
-
-    def observation(self, observation: np.ndarray) -> np.ndarray:
-        return mask_hud(observation)
 
 
 class CarRacingSimulator:

@@ -28,8 +28,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from gazedrive.data.frames import mask_hud
 from gazedrive.sim.base import Camera, CarState
-from gazedrive.sim.env import FPS, mask_hud
+from gazedrive.sim.env import FPS
 from gazedrive.sim.view import CameraView, make_camera
 
 # Far above anything the car reaches (the oracle's laps peak below 100 units/s); a finite

@@ -90,12 +90,3 @@ def all_reduce_sum(ctx: DistContext, values: torch.Tensor) -> torch.Tensor:
         dist.all_reduce(values)
         values = values.cpu()
     return values
-
-
-def broadcast_flag(ctx: DistContext, flag: bool) -> bool:
-    """Rank 0's decision, on every rank."""
-    if not ctx.active:
-        return flag
-    t = torch.tensor([1 if flag else 0], dtype=torch.int64, device=ctx.device)
-    dist.broadcast(t, 0)
-    return bool(t.item())

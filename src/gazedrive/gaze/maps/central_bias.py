@@ -28,8 +28,6 @@ from __future__ import annotations
 
 import numpy as np
 
-CORNERS = ("tl", "tr", "bl", "br")
-
 
 def central_mask(
     gaze: np.ndarray, width: int, height: int, sigma: float, side_sigmas: float = 2.0
