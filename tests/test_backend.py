@@ -49,6 +49,17 @@ def speed_run(tiny_dataset, tmp_path_factory):
     return train(tiny_dataset, tmp_path_factory.mktemp("backend") / "model1s", speed_input=True)
 
 
+class CountingTimer:
+    """:func:`B.measure` itself, counting its calls: whether a choice timed anything."""
+
+    def __init__(self) -> None:
+        self.calls = 0
+
+    def __call__(self, *args, **kwargs) -> dict:
+        self.calls += 1
+        return B.measure(*args, **kwargs)
+
+
 def copy_run(run, tmp_path):
     return shutil.copytree(run, tmp_path / run.name, ignore=shutil.ignore_patterns("backend*"))
 
@@ -59,18 +70,18 @@ def test_closed_loop_batch_is_the_lockstep_group():
 
 def test_choice_is_cached_and_reused(model1, tmp_path):
     run = copy_run(model1, tmp_path)
-    before = B.MEASUREMENTS
-    first = B.choose_backend(run, "interactive", **QUICK)
-    assert before + 1 == B.MEASUREMENTS and not first.cached
+    timer = CountingTimer()
+    first = B.choose_backend(run, "interactive", **QUICK, timer=timer)
+    assert timer.calls == 1 and not first.cached
     cache = read_json(run / B.CACHE_FILE)
     entry = cache["machines"][B.machine_key()]
     assert entry["weights"] == B.weights_hash(run)
     assert set(entry["ms"]) == set(B.BACKENDS)  # a one-frame Model1 offers all four
     stamp = (run / B.CACHE_FILE).stat().st_mtime_ns
 
-    again = B.choose_backend(run, "interactive")
-    loop = B.choose_backend(run, "closed_loop")
-    assert before + 1 == B.MEASUREMENTS  # neither timed anything
+    again = B.choose_backend(run, "interactive", timer=timer)
+    loop = B.choose_backend(run, "closed_loop", timer=timer)
+    assert timer.calls == 1  # neither timed anything
     assert (run / B.CACHE_FILE).stat().st_mtime_ns == stamp
     assert again.cached and loop.cached
     assert (again.backend, again.ms) == (first.backend, first.ms)
@@ -92,9 +103,9 @@ def test_another_cpu_or_changed_weights_measure_again(model1, tmp_path):
         "Another CPU [avx2] torch 0 onnxruntime 0": cache["machines"].pop(B.machine_key())
     }
     write_json(run / B.CACHE_FILE, cache)
-    before = B.MEASUREMENTS
-    assert not B.choose_backend(run, **QUICK).cached
-    assert before + 1 == B.MEASUREMENTS
+    timer = CountingTimer()
+    assert not B.choose_backend(run, **QUICK, timer=timer).cached
+    assert timer.calls == 1
     assert len(read_json(run / B.CACHE_FILE)["machines"]) == 2  # both CPUs kept
 
     # New weights (a retrained driver) void the entry and its ONNX graphs.
@@ -104,8 +115,8 @@ def test_another_cpu_or_changed_weights_measure_again(model1, tmp_path):
         driver.head.bias += 0.01
     save_model(run / WEIGHTS_FILE, driver, load_extra(run / WEIGHTS_FILE))
     assert B.weights_hash(run) != old
-    assert not B.choose_backend(run, **QUICK).cached
-    assert before + 2 == B.MEASUREMENTS
+    assert not B.choose_backend(run, **QUICK, timer=timer).cached
+    assert timer.calls == 2
     graphs = sorted(p.name for p in (run / B.GRAPH_DIR).glob("*.onnx"))
     assert graphs and all(g.startswith(B.weights_hash(run)[:12]) for g in graphs)
 

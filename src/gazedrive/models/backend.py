@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import hashlib
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -63,7 +64,6 @@ TOLERANCES = {"interactive": APPROX_TOLERANCE, "closed_loop": EVAL_TOLERANCE}
 CACHE_FILE = "backend.json"
 GRAPH_DIR = "backend"
 FORMAT = 1
-MEASUREMENTS = 0  # how many times this process timed backends (the cache test reads it)
 
 
 @dataclass
@@ -129,8 +129,6 @@ def measure(
     """Time every offered backend on one thread, interleaved in ``rounds`` so machine load
     hits all alike (median of ``rounds × calls`` calls per batch), and compare its actions
     with torch fp32 on ``frames``. Returns the cache entry (JSON-ready)."""
-    global MEASUREMENTS
-    MEASUREMENTS += 1
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
@@ -194,10 +192,13 @@ def choose_backend(
     refresh: bool = False,
     rounds: int = 5,
     calls: int = 10,
+    timer: Callable[..., dict] | None = None,
 ) -> BackendChoice:
     """The fastest backend of the run's driver on this machine for ``purpose``, within its
     tolerance of torch fp32; measured once per CPU and weights, then read from
-    ``RUN/backend.json`` (``refresh``: measure again)."""
+    ``RUN/backend.json`` (``refresh``: measure again). ``timer`` takes :func:`measure`'s
+    arguments and returns its entry (default :func:`measure`): a caller that must know
+    whether this call timed anything (the cache's test) passes one that counts its calls."""
     run = Path(run)
     if purpose not in PURPOSES:
         raise ValueError(f"purpose must be one of {', '.join(PURPOSES)}, got {purpose!r}")
@@ -211,7 +212,7 @@ def choose_backend(
     pipeline = Pipeline.from_run(run)
     frames, speeds, calibration, cal_speeds, source = sample_frames(run, pipeline)
     graphs = _graph_dir(run, weights)
-    entry = measure(
+    entry = (timer or measure)(
         pipeline,
         frames,
         speeds,
