@@ -6,7 +6,7 @@ In one run, on the same tracks and the same driver network (Model1 with speed in
   one track at a time and runs the driver on each single frame (batch 1), the env drawing
   its own top-down frame on every step although the hood camera never shows it;
 - the same loop without that frame (what ``drive`` does since 2026-12-16);
-- central lockstep: ``gazedrive.sim.lockstep_central.run_drives``: every worker steps its share of
+- central lockstep: ``lockstep_central.run_drives`` (beside this script): every worker steps its share of
   the tracks, the driver runs in this process once per step on all tracks' frames;
 - grouped (what evaluation and DAgger use): ``run_groups``: each worker drives groups of 5
   tracks to the end, its own driver once per step on the group's frames;
@@ -45,10 +45,10 @@ from gazedrive.models.pipeline import Pipeline, RunPolicy
 from gazedrive.models.run_info import CONFIG_FILE
 from gazedrive.sim.env import CarRacingSimulator
 from gazedrive.sim.lockstep import DriveGroup, DriveSpec, run_groups
-from gazedrive.sim.lockstep_central import run_drives
 from gazedrive.sim.oracle import PurePursuitOracle
 from gazedrive.sim.view import CameraView
 from gazedrive.train.config import resolve_config
+from lockstep_central import run_drives  # beside this script (its folder is on sys.path)
 
 CAMERA, SIZE = "hood", 96
 

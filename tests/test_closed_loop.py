@@ -7,6 +7,7 @@ from dataclasses import asdict
 import numpy as np
 import pytest
 
+from fixtures.benchmarks import benchmark_module
 from gazedrive import constants as K
 from gazedrive.eval.closed_loop import (
     OraclePolicy,
@@ -25,7 +26,8 @@ from gazedrive.sim.lockstep import (
     run_groups,
     run_jobs,
 )
-from gazedrive.sim.lockstep_central import run_drives
+
+run_drives = benchmark_module("lockstep_central").run_drives  # the central lockstep
 
 
 class StraightPolicy:

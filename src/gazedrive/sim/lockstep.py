@@ -4,8 +4,8 @@ step on the group's (N, H, W, 3) frames and speeds, answering N actions.
 
 Closed-loop evaluation and DAgger rollouts both need "drive these tracks with this policy".
 One track at a time runs a batch-1 network 1000 times per track; a group batches it, and no
-worker ever waits for another. (:mod:`gazedrive.sim.lockstep_central` keeps the variant
-whose policy runs in the calling process, as a tested reference.)
+worker ever waits for another. (``benchmarks/lockstep_central.py`` keeps the variant whose
+policy runs in the calling process, as a tested reference.)
 
 Each drive also carries the oracle of :mod:`gazedrive.sim.oracle`: it gives the label of
 every visited state (DAgger's expert), and with probability ``beta`` per step its action is
@@ -184,9 +184,9 @@ def run_groups(
     The specs are cut into groups (:func:`group_starts`), in order; each worker process
     builds the policy once per group (``make_policy()``; None: the oracle drives) and
     drives the group to the end, stepping its tracks in lockstep with one policy call per
-    step on the group's frames. Unlike :func:`gazedrive.sim.lockstep_central.run_drives` no
-    process waits for another and no frame crosses a pipe; the groups are the same whatever
-    ``workers`` is, so the results are too. ``history`` (K, stride) is the policy's frame
+    step on the group's frames. Unlike the central lockstep (``benchmarks/lockstep_central.py``)
+    no process waits for another and no frame crosses a pipe; the groups are the same
+    whatever ``workers`` is, so the results are too. ``history`` (K, stride) is the policy's frame
     history; by default the factory's ``history`` attribute, else one frame. ``make_env``
     builds each drive's env (default: the factory's ``make_env`` attribute, else the bare
     camera env). ``ray`` (auto, an address or local) runs the groups as tasks on a Ray
