@@ -22,6 +22,7 @@ from gazedrive.sim.lockstep import (
     MIN_GROUPS,
     DriveGroup,
     DriveSpec,
+    PolicyFactory,
     group_starts,
     run_groups,
     run_jobs,
@@ -64,9 +65,14 @@ def batch_follower(frames: np.ndarray, speeds: np.ndarray) -> np.ndarray:
     return np.stack([road_follower(f, s) for f, s in zip(frames, speeds, strict=True)])
 
 
-def make_follower():
-    """The policy factory a worker calls (picklable: a module-level function)."""
-    return batch_follower
+class Follower(PolicyFactory):
+    """The policy factory a worker calls (picklable: a module-level class)."""
+
+    def build(self):
+        return batch_follower
+
+
+make_follower = Follower()
 
 
 def test_distance_to_centre_line_by_hand():
@@ -104,13 +110,17 @@ def test_lockstep_gives_the_one_track_results_for_a_fixed_policy():
     assert len({r["reward"] for r in local}) == 3  # three different drives
 
 
-def make_straight():
+class Straight(PolicyFactory):
     """A second fixed batch policy (picklable): wheel straight, a little throttle."""
 
-    def act(frames: np.ndarray, speeds: np.ndarray) -> np.ndarray:
-        return np.tile(np.array([[0.0, 0.4, 0.0]], np.float32), (len(frames), 1))
+    def build(self):
+        def act(frames: np.ndarray, speeds: np.ndarray) -> np.ndarray:
+            return np.tile(np.array([[0.0, 0.4, 0.0]], np.float32), (len(frames), 1))
 
-    return act
+        return act
+
+
+make_straight = Straight()
 
 
 @pytest.mark.parametrize("n", [0, 1, 2, 3, 5, 6, 7, 10, 11, 20, 23])

@@ -24,7 +24,7 @@ from gazedrive.sim.base import CarState
 from gazedrive.sim.camera import TopDownCamera
 from gazedrive.sim.collect import CollectConfig, record_episode
 from gazedrive.sim.gym_env import CarRacingCameraEnv
-from gazedrive.sim.lockstep import DriveGroup, DriveSpec, run_groups
+from gazedrive.sim.lockstep import DriveGroup, DriveSpec, PolicyFactory, run_groups
 from gazedrive.sim.oracle import OracleParams, PurePursuitOracle
 
 IDS = ("gazedrive/CarRacingHood-v0", "gazedrive/CarRacingTop-v0")
@@ -184,7 +184,7 @@ def test_online_gaze_matches_the_offline_model_on_the_same_drive():
     np.testing.assert_allclose(np.nanstd(online, 0), offline.std(0), rtol=0.25)
 
 
-class GazeRecordingPolicy:
+class GazeRecordingPolicy(PolicyFactory):
     """A picklable factory whose policy takes the gaze point: steers by a fixed rule and
     keeps every gaze point it was given (one worker, in-process)."""
 
@@ -194,7 +194,7 @@ class GazeRecordingPolicy:
         self.seen: list[np.ndarray] = []
         self.make_env = functools.partial(make_env, synthetic_gaze=True)
 
-    def __call__(self):
+    def build(self):
         def act(frames, speeds, gaze):
             self.seen.append(np.array(gaze))
             return np.tile(np.array([[0.0, 0.3, 0.0]], np.float32), (len(frames), 1))

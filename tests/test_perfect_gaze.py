@@ -12,17 +12,13 @@ import onnxruntime as ort
 import pytest
 import torch
 
+from gazedrive.cli import main
 from gazedrive.data.datasets import load_gaze_maps
 from gazedrive.data.reader import DatasetReader
 from gazedrive.data.salmaps import SalmapsReader
 from gazedrive.errors import GazedriveError
 from gazedrive.eval.offline import evaluate_run, predict_episodes
-from gazedrive.eval.perfect_gaze import (
-    PerfectGazePolicy,
-    episode_maps,
-    policy_for,
-    true_maps,
-)
+from gazedrive.eval.perfect_gaze import episode_maps
 from gazedrive.gaze.maps.saliency import SaliencyConfig, salmaps_dataset
 from gazedrive.gaze.sync.dataset import SyncConfig, sync_dataset
 from gazedrive.gaze.synth.episodes import SynthGazeConfig, synth_dataset
@@ -32,6 +28,7 @@ from gazedrive.models.run_info import RunInfo
 from gazedrive.sim.lockstep import DriveSpec, run_groups
 from gazedrive.train.config import resolve_config
 from gazedrive.train.loop import fit
+from gazedrive.train.policy import PerfectGazePolicy, policy_for, true_maps
 from gazedrive.train.tasks import driver_input, make_task
 
 
@@ -177,3 +174,12 @@ def test_the_bound_needs_synthetic_gaze(gaze_run, tmp_path):
     (moved / "config.json").write_text(config)
     with pytest.raises(GazedriveError, match="SynthGazeConfig"):
         PerfectGazePolicy(moved)
+
+
+def test_drive_model_refuses_a_perfect_gaze_driver(gaze_run, capsys):
+    # Its map comes from the synthetic-gaze env of closed-loop evaluation; the watched
+    # one-track drive has none (the chooser says so before any backend is timed).
+    run, _ = gaze_run
+    assert main(["drive", "--model", str(run), "--max-steps", "5"]) == 2
+    assert "cannot be watched" in capsys.readouterr().err
+    assert not (run / "backend.json").exists()

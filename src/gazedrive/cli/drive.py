@@ -126,14 +126,12 @@ def run(args: argparse.Namespace) -> int:
 
 def run_model(args: argparse.Namespace) -> int:
     from gazedrive.eval.closed_loop import held_out_seeds
-    from gazedrive.eval.watch import watch
-    from gazedrive.models.backend import choose_backend
+    from gazedrive.eval.watch import watch, watch_policy
 
     seed = held_out_seeds(1)[0] if args.seed is None else args.seed
-    backend = args.backend or "auto"
-    if backend == "auto":
-        choice = choose_backend(args.model, "interactive")
-        backend = choice.backend
+    policy = watch_policy(args.model, args.backend or "auto")
+    backend, choice = policy.backend, policy.choice
+    if choice is not None:
         print(f"backend: {choice.summary()}{'; cached' if choice.cached else ''}")
     else:
         print(f"backend: {backend} (asked for)")
@@ -144,7 +142,7 @@ def run_model(args: argparse.Namespace) -> int:
         args.video,
         every=args.video_every or 2,
         camera=args.camera,
-        backend=backend,
+        policy=policy,
     )
     print(
         f"track {seed}: reward {r.reward:.1f}, lap {r.lap_fraction:.0%} "

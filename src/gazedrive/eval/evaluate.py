@@ -28,14 +28,13 @@ from gazedrive.errors import GazedriveError
 from gazedrive.eval import saliency_eval as S
 from gazedrive.eval.closed_loop import held_out_seeds
 from gazedrive.eval.offline import ACTIONS, evaluate_run
-from gazedrive.eval.perfect_gaze import policy_for
 from gazedrive.eval.stats import bootstrap_ci, paired_difference
 from gazedrive.io import atomic_path, write_json
-from gazedrive.models.backend import BackendPolicy, check_exact_backend
-from gazedrive.models.pipeline import Pipeline, RunPolicy
+from gazedrive.models.pipeline import Pipeline
 from gazedrive.parallel import require_ray, workers_field
 from gazedrive.sim.drive import DriveSpec
 from gazedrive.sim.lockstep import Job, run_jobs
+from gazedrive.train.policy import policy_for
 
 DRIVERS = {"Model1": "model1", "Model2": "model2", "Model3": "model3"}
 # The driving section (beyond the paper): the same drivers given the speed, after DAgger.
@@ -196,7 +195,7 @@ def closed_loop(
         for seed, r in sorted(runs.items()):
             if folder in r:
                 keys.append((name, seed))
-                jobs.append((_specs(tracks, steps), _policy(r[folder], config.backend)))
+                jobs.append((_specs(tracks, steps), policy_for(r[folder], config.backend)))
     results = run_jobs(jobs, camera, frame_size, config.workers, ray=ray, desc="closed loop")
     for (name, seed), drives in zip(keys, results, strict=True):
         if seed is None:
@@ -213,17 +212,6 @@ def closed_loop(
             keys_ci = ("reward", "lap_fraction", "off_road_fraction", "laps_finished")
             entry["ci"] = _ci_rows(entry["per_seed"], keys_ci)
     return out
-
-
-def _policy(run: Path, backend: str):
-    """The run's closed-loop policy factory on ``backend``. For onnx the graph is built
-    here, once, and its actions on the run's own frames checked against torch's (the
-    workers then only load it); a perfect-gaze driver keeps its own policy."""
-    factory = policy_for(run)
-    if backend == "torch" or not isinstance(factory, RunPolicy):
-        return factory
-    check_exact_backend(run, backend)
-    return BackendPolicy(run, "closed_loop", backend=backend)
 
 
 def _specs(seeds: list[int], steps: int) -> list[DriveSpec]:

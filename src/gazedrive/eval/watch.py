@@ -13,9 +13,11 @@ from PIL import Image
 
 from gazedrive.data.frames import FrameHistory
 from gazedrive.data.video import playback_fps, video_format, write_video
+from gazedrive.errors import GazedriveError
 from gazedrive.eval.closed_loop import DriveResult, drive
-from gazedrive.models.backend import load_backend
+from gazedrive.models.backend import BackendPolicy
 from gazedrive.models.pipeline import Pipeline
+from gazedrive.train.policy import policy_for
 
 
 class RecordingPolicy:
@@ -46,6 +48,21 @@ class RecordingPolicy:
             self.maps.append(None if att is None else att[0])
         self.step += 1
         return self.infer(frame if self.stack is None else self.stack.push(frame), speed)
+
+
+def watch_policy(run: str | Path, backend: str = "torch") -> BackendPolicy:
+    """The policy a watched drive acts with: :func:`gazedrive.train.policy.policy_for`'s
+    interactive choice on ``backend`` (``auto``: the fastest within its tolerance). A
+    perfect-gaze driver is refused: its map comes from the synthetic-gaze env of closed-loop
+    evaluation, which the one-track drive does not step."""
+    policy = policy_for(run, backend, "interactive")
+    if policy.takes_gaze:
+        raise GazedriveError(
+            f"{run}: a perfect-gaze driver drives only in closed-loop evaluation (gazedrive "
+            "evaluate or study fusion), with the synthetic gaze env's map; it cannot be watched"
+        )
+    assert isinstance(policy, BackendPolicy)  # every other run's interactive choice
+    return policy
 
 
 def compose(
@@ -87,27 +104,29 @@ def watch(
     video: str | Path | None = None,
     every: int = 2,
     camera: str | None = None,
-    backend: str = "torch",
+    policy: BackendPolicy | None = None,
 ) -> tuple[DriveResult, float | None]:
     """Drive track ``seed`` with the run's pipeline, seeing the camera it was trained on
     (or ``camera``); write it to ``video`` if given (MP4 or GIF by the suffix, every
     ``every``-th step at 50 / ``every`` fps: real time). Returns the drive's result and, for
     a driver given the speed, the mean speed it was given (the video shows it per frame).
-    ``backend`` names the inference backend of :mod:`gazedrive.models.backend` that acts."""
+    ``policy`` (from :func:`watch_policy`) says which inference backend acts; default torch
+    fp32."""
     if video:
         video_format(video)  # a bad name fails before the drive, not after it
-    pipeline = Pipeline.from_run(run)
-    infer = None if backend == "torch" else load_backend(run, backend)
-    policy = RecordingPolicy(pipeline, every if video else 10**9, infer)
+    policy = policy or watch_policy(run)
+    infer = policy()  # in this process: the thread count is left as it is
+    pipeline = Pipeline.from_run(run)  # the attention maps of the video
+    recording = RecordingPolicy(pipeline, every if video else 10**9, infer)
     camera = camera or pipeline.camera
     size = pipeline.frame_shape[0] if camera == "hood" else 96  # top-down is always 96×96
-    result = drive(policy, seed, max_steps, camera, size)
+    result = drive(recording, seed, max_steps, camera, size)
     if video:
-        shown = zip(policy.frames, policy.maps, policy.speeds, strict=True)
+        shown = zip(recording.frames, recording.maps, recording.speeds, strict=True)
         write_video(
             video,
             (compose(f, m, speed=v if pipeline.takes_speed else None) for f, m, v in shown),
             playback_fps(every),
         )
-    speeds = policy.all_speeds
+    speeds = recording.all_speeds
     return result, (float(np.mean(speeds)) if pipeline.takes_speed and speeds else None)

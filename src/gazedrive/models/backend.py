@@ -24,7 +24,8 @@ within the purpose's tolerance:
   must be those of the fp32 model, only computed faster;
 - ``interactive``: :data:`APPROX_TOLERANCE`, int8 allowed.
 
-:class:`BackendPolicy` is the picklable policy factory (like ``RunPolicy``) that
+:class:`BackendPolicy` is the closed-loop policy factory (a
+:class:`gazedrive.parallel.PolicyFactory`, like ``RunPolicy``) that
 ``sim.lockstep.run_groups`` calls in each worker. ONNX graphs are kept in ``RUN/backend/``.
 """
 
@@ -48,6 +49,7 @@ from gazedrive.models.backend_frames import sample_frames
 from gazedrive.models.io import ATTENTION_FILE, WEIGHTS_FILE
 from gazedrive.models.pipeline import Pipeline
 from gazedrive.models.run_info import CONFIG_FILE, RunInfo
+from gazedrive.parallel import PolicyFactory
 
 INT8 = frozenset({"int8", "onnx_int8"})  # change actions: never used for evaluation
 CLOSED_LOOP_BATCH = 5  # = sim.lockstep.GROUP_SIZE (models may not import sim; a test checks)
@@ -245,6 +247,8 @@ def load_backend(run: str | Path, name: str):
         raise GazedriveError(f"backend must be one of {', '.join(BACKENDS)}, got {name!r}")
     run = Path(run)
     pipeline = Pipeline.from_run(run)
+    if name == "torch":  # the reference: no graphs, nothing written into the run
+        return pipeline.act
     weights = weights_hash(run)
     calibration = cal_speeds = None
     graphs = _graph_dir(run, weights)
@@ -272,8 +276,8 @@ def check_exact_backend(run: str | Path, name: str) -> float:
     return diff
 
 
-class BackendPolicy:
-    """A driver run as a picklable policy factory, like ``RunPolicy``, on the backend
+class BackendPolicy(PolicyFactory):
+    """A driver run as a closed-loop policy factory, like ``RunPolicy``, on the backend
     :func:`choose_backend` picks for ``purpose`` (chosen here, in the calling process, so
     workers do not time anything) or on ``backend`` if given."""
 
@@ -285,9 +289,5 @@ class BackendPolicy:
         if purpose == "closed_loop" and self.backend in INT8:
             raise GazedriveError(f"{self.backend} changes the actions: never for closed loop")
 
-    def __call__(self):
-        import multiprocessing
-
-        if multiprocessing.parent_process() is not None:  # a worker: one thread per process
-            torch.set_num_threads(1)
+    def build(self):
         return load_backend(self.run, self.backend)

@@ -52,6 +52,7 @@ from gazedrive.models.attention import attention_map as _attention_map
 from gazedrive.models.driver import Driver
 from gazedrive.models.io import ATTENTION_FILE, WEIGHTS_FILE, load_model
 from gazedrive.models.run_info import RunInfo
+from gazedrive.parallel import PolicyFactory
 
 ACTION_LOW = (-1.0, 0.0, 0.0)
 ACTION_HIGH = (1.0, 1.0, 1.0)
@@ -265,10 +266,11 @@ def maps_batch(maps: np.ndarray | None, n: int, needed: bool) -> torch.Tensor | 
     return torch.from_numpy(m)
 
 
-class RunPolicy:
-    """A driver run as a picklable policy factory for closed loop (``sim.lockstep.run_groups``):
+class RunPolicy(PolicyFactory):
+    """A driver run as a closed-loop policy factory (:class:`gazedrive.parallel.PolicyFactory`):
     each worker process calls it once and gets ``Pipeline.act`` (frames, speeds → actions),
-    on one thread (the workers are one per core)."""
+    on one thread. Which factory drives a run is :func:`gazedrive.train.policy.policy_for`'s
+    choice; this one refuses a perfect-gaze driver, whose maps it cannot make."""
 
     def __init__(self, run: str | Path) -> None:
         self.run = str(run)
@@ -276,16 +278,12 @@ class RunPolicy:
         if info.input == "gaze" and info.fusion not in TRAINING_ONLY_FUSIONS:
             raise GazedriveError(
                 f"{info.source}: this driver drives with the true gaze map; its closed-loop "
-                "policy is gazedrive.eval.perfect_gaze.PerfectGazePolicy"
+                "policy is gazedrive.train.policy.PerfectGazePolicy"
             )
         # The frames per sample its policy takes: run_groups stacks them per drive.
         self.history = info.frame_history
 
-    def __call__(self):
-        import multiprocessing
-
-        if multiprocessing.parent_process() is not None:  # a worker: one thread per process
-            torch.set_num_threads(1)
+    def build(self):
         # channels_last weights: the frames already arrive so (a permuted NHWC view), and
         # oneDNN then skips a reorder per layer: Model1 1.2× faster at the closed loop's
         # batch of 5 on one AVX2 core.

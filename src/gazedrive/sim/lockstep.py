@@ -7,14 +7,19 @@ One track at a time runs a batch-1 network 1000 times per track; a group batches
 worker ever waits for another. (``benchmarks/lockstep_central.py`` keeps the variant whose
 policy runs in the calling process, as a tested reference.)
 
+A policy comes as a :class:`gazedrive.parallel.PolicyFactory`, which each worker calls once;
+its ``history``, ``takes_gaze`` and ``make_env`` say what the drives give the policy and
+through which env (the contract is written there, once).
+
 Each drive also carries the oracle of :mod:`gazedrive.sim.oracle`: it gives the label of
 every visited state (DAgger's expert), and with probability ``beta`` per step its action is
 the one executed instead of the policy's (DAgger's mixture policy; ``beta=1`` is the oracle
 driving alone, the reference row). A drive records its episode (the same columns as
 ``collect``) when ``record_to`` is set, written by the worker when the drive ends.
 
-A driver with a frame history (K frames, stride s; ``history``) gets each drive's last
-frames stacked, (N, K, H, W, 3), from a :class:`gazedrive.data.frames.FrameHistory` per drive.
+A driver with a frame history (K frames, stride s; the factory's ``history``) gets each
+drive's last frames stacked, (N, K, H, W, 3), from a
+:class:`gazedrive.data.frames.FrameHistory` per drive.
 
 The results of a drive depend only on the actions the policy returns for that drive's
 frames, never on the other drives, the number of workers or the batch composition (for a
@@ -30,7 +35,7 @@ from dataclasses import asdict
 import numpy as np
 from tqdm import tqdm
 
-from gazedrive.parallel import Executor, require_folder
+from gazedrive.parallel import Executor, PolicyFactory, require_folder
 from gazedrive.sim.drive import Drive, DriveSpec, EnvFactory
 from gazedrive.sim.oracle import OracleParams
 
@@ -111,13 +116,6 @@ def summarise(results: list[dict]) -> dict:
 GROUP_SIZE = 5  # most tracks per group: a group's frames are one policy batch
 MIN_GROUPS = 2  # at least this many groups where there are that many tracks: 2 cores busy
 
-# Picklable; called once in each worker. A factory whose policy takes stacked frames says so
-# with a ``history`` attribute (K, stride), as ``gazedrive.models.pipeline.RunPolicy`` does;
-# one whose policy also takes the gaze point of each frame, (frames, speeds, gaze (N, 2)) →
-# actions, says so with ``takes_gaze = True`` and names the env that gives it (``make_env``,
-# an :data:`EnvFactory` whose info carries ``gaze``).
-PolicyFactory = Callable[[], BatchPolicy]
-
 
 def _run_group(
     args: tuple[
@@ -131,7 +129,7 @@ def _run_group(
     looks = make_policy is not None
     group = DriveGroup(specs, camera, frame_size, oracle, history, make_env, looks=looks)
     policy = make_policy() if looks else None
-    takes_gaze = bool(getattr(make_policy, "takes_gaze", False))
+    takes_gaze = looks and make_policy.takes_gaze
     live, frames, speeds = group.observe()
     while live:
         actions = None
@@ -186,10 +184,10 @@ def run_groups(
     drives the group to the end, stepping its tracks in lockstep with one policy call per
     step on the group's frames. Unlike the central lockstep (``benchmarks/lockstep_central.py``)
     no process waits for another and no frame crosses a pipe; the groups are the same
-    whatever ``workers`` is, so the results are too. ``history`` (K, stride) is the policy's frame
-    history; by default the factory's ``history`` attribute, else one frame. ``make_env``
-    builds each drive's env (default: the factory's ``make_env`` attribute, else the bare
-    camera env). ``ray`` (auto, an address or local) runs the groups as tasks on a Ray
+    whatever ``workers`` is, so the results are too. ``history`` (K, stride) overrides the
+    factory's frame history and ``make_env`` its env factory (default: the factory's own,
+    :class:`gazedrive.parallel.PolicyFactory`; the oracle: one frame, the bare camera env).
+    ``ray`` (auto, an address or local) runs the groups as tasks on a Ray
     cluster instead of ``workers`` processes (:class:`gazedrive.parallel.Executor`): the
     same groups, so the same results.
     """
@@ -230,8 +228,8 @@ def run_jobs(
     oracle = oracle or asdict(OracleParams())
     tasks, owners = [], []
     for j, (specs, make_policy) in enumerate(jobs):
-        steps = tuple(history or getattr(make_policy, "history", (1, 1)))
-        env = make_env or getattr(make_policy, "make_env", None)
+        own = make_policy or PolicyFactory()  # the oracle: the contract's defaults
+        steps, env = tuple(history or own.history), make_env or own.make_env
         starts = group_starts(len(specs), group_size)
         for a, b in itertools.pairwise([*starts, len(specs)]):
             group = [asdict(s) for s in specs[a:b]]

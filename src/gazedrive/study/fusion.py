@@ -35,13 +35,13 @@ from gazedrive.data.reproduction import require_reproduction
 from gazedrive.errors import GazedriveError
 from gazedrive.eval.closed_loop import evaluate_closed_loop, held_out_seeds, summarise
 from gazedrive.eval.offline import evaluate_run
-from gazedrive.eval.perfect_gaze import policy_for
 from gazedrive.eval.stats import paired_difference, t_interval
 from gazedrive.io import read_json, write_json
 from gazedrive.models.attention import FUSIONS, TRAINING_ONLY_FUSIONS
 from gazedrive.parallel import workers_field
 from gazedrive.report.study_table import study_markdown
 from gazedrive.study.resume import check_study_folder, check_trained_run
+from gazedrive.train.policy import policy_for
 
 BASELINE = "Model1"
 MAP_SOURCES = ("roadsal", "autotasksal", "salfcn", "gaze")

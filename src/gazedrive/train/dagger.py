@@ -48,11 +48,11 @@ from gazedrive.data.writer import rebuild_index
 from gazedrive.errors import GazedriveError
 from gazedrive.io import read_json, write_json
 from gazedrive.models.io import ATTENTION_FILE, WEIGHTS_FILE
-from gazedrive.models.pipeline import RunPolicy
 from gazedrive.models.run_info import CONFIG_FILE, RunInfo
 from gazedrive.parallel import require_ray
 from gazedrive.sim.lockstep import DriveSpec, run_groups, summarise
 from gazedrive.train.dagger_config import CURVE_SEED_BASE, DaggerConfig
+from gazedrive.train.policy import policy_for
 
 EPISODE_BASE = 100_000  # DAgger episodes are numbered from here, round·1000 + drive
 RUN_FILES = (CONFIG_FILE, WEIGHTS_FILE, ATTENTION_FILE, "metrics.jsonl")
@@ -223,7 +223,7 @@ def _drive(
     camera, size = base.camera, base.frame_shape[0]
     return run_groups(
         specs,
-        RunPolicy(run),
+        policy_for(run),
         camera,
         size,
         config.workers,
