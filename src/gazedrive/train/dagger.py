@@ -52,7 +52,7 @@ from gazedrive.models.run_info import CONFIG_FILE, RunInfo
 from gazedrive.parallel import require_ray
 from gazedrive.sim.lockstep import DriveSpec, run_groups, summarise
 from gazedrive.train.dagger_config import CURVE_SEED_BASE, DaggerConfig
-from gazedrive.train.policy import policy_for
+from gazedrive.train.policy import is_perfect_gaze, policy_for
 
 EPISODE_BASE = 100_000  # DAgger episodes are numbered from here, round·1000 + drive
 RUN_FILES = (CONFIG_FILE, WEIGHTS_FILE, ATTENTION_FILE, "metrics.jsonl")
@@ -109,6 +109,12 @@ def dagger(
     if not (base_run / WEIGHTS_FILE).is_file():
         raise GazedriveError(
             f"{base_run}: no {WEIGHTS_FILE}; DAgger needs a trained driver run (train it first)"
+        )
+    if is_perfect_gaze(base):  # before anything is written to out: a retry gets this again
+        raise GazedriveError(
+            f"{base_run / CONFIG_FILE}: a perfect-gaze driver (input 'gaze', fusion "
+            f"{base.fusion!r}) trains on each frame's true gaze map, and DAgger's drives "
+            "record no gaze; DAgger needs a driver that sees the frames (and the speed) only"
         )
     if not (Path(base.data) / K.META_DIR).is_dir():  # before anything is written to out
         raise GazedriveError(
