@@ -5,7 +5,7 @@ states; closed loop says whether it can drive, including recovering from its own
 Each drive reports the env reward within the step limit (1000 steps, as CarRacing is
 usually scored), the fraction of the lap's tiles visited, the fraction of steps with the
 car's centre off the road (farther than the road half-width from the centre line), and
-whether the lap was finished.
+whether the lap was finished: :class:`gazedrive.sim.drive.Score`, for both loops below.
 
 :func:`evaluate_closed_loop` drives all tracks of one driver in lockstep
 (:mod:`gazedrive.sim.lockstep`): each worker process drives groups of tracks, its driver
@@ -20,8 +20,8 @@ from typing import Protocol
 
 import numpy as np
 
-from gazedrive.sim.drive import CentreLine, DriveResult, DriveSpec, distance_to_centre_line
-from gazedrive.sim.env import ROAD_HALF_WIDTH, CarRacingSimulator
+from gazedrive.sim.drive import DriveResult, DriveSpec, Score, distance_to_centre_line
+from gazedrive.sim.env import CarRacingSimulator
 from gazedrive.sim.lockstep import PolicyFactory, run_groups, summarise
 from gazedrive.sim.oracle import PurePursuitOracle
 from gazedrive.sim.view import CameraView
@@ -73,26 +73,15 @@ def drive(
     sim = CarRacingSimulator(max_steps) if top_frames else view.simulator(max_steps)
     try:
         frame = view.frame(sim, sim.reset(seed))
-        track_xy = sim.track()[:, 2:4]
-        centre = CentreLine(track_xy)
+        score = Score(sim.track()[:, 2:4])
         policy.reset(sim)
-        total, off, steps, lap = 0.0, 0, 0, False
         while True:
             action = np.asarray(policy.act(frame, sim.car_state().speed), dtype=np.float32)
             result = sim.step(np.clip(action, [-1, 0, 0], [1, 1, 1]).astype(np.float32))
-            frame, total, steps = view.frame(sim, result.frame), total + result.reward, steps + 1
-            off += centre.distance(sim.car_state().position) > ROAD_HALF_WIDTH
+            frame = view.frame(sim, result.frame)
+            score.step(result.reward, sim.car_state().position)
             if result.terminated or result.truncated:
-                lap = result.lap_finished
-                break
-        return DriveResult(
-            seed=int(seed),
-            reward=float(total),
-            lap_fraction=sim.tiles_visited() / len(track_xy),
-            off_road_fraction=off / steps,
-            lap_finished=bool(lap),
-            steps=steps,
-        )
+                return score.result(seed, sim.tiles_visited(), result.lap_finished)
     finally:
         sim.close()
 

@@ -2,8 +2,10 @@
 bookkeeping CarRacing is scored by, and the episode recorded on request.
 
 :class:`Drive` is what :mod:`gazedrive.sim.lockstep` steps in groups; :class:`DriveSpec`
-says which track and how, :class:`DriveResult` what came of it. The off-road measure is
-the car centre's distance to the track's centre line (:class:`CentreLine`).
+says which track and how, :class:`DriveResult` what came of it, and :class:`Score` — the one
+definition of how a drive is scored, for these drives and the one-track loop of
+:func:`gazedrive.eval.closed_loop.drive` alike — counts it. The off-road measure is the car
+centre's distance to the track's centre line (:class:`CentreLine`).
 """
 
 from __future__ import annotations
@@ -81,6 +83,41 @@ def distance_to_centre_line(point: np.ndarray, track_xy: np.ndarray) -> float:
     return CentreLine(track_xy).distance(np.asarray(point, np.float64))
 
 
+class Score:
+    """How a CarRacing drive is scored: the env reward summed over the steps (within the
+    step limit, as CarRacing is usually scored), the fraction of steps that end with the
+    car's centre off the road (farther than the road half-width from the centre line), the
+    fraction of the lap's tiles visited, and whether the lap was finished."""
+
+    def __init__(self, track_xy: np.ndarray) -> None:
+        self.centre = CentreLine(track_xy)
+        self.tiles = len(track_xy)
+        self.total = 0.0
+        self.steps = self.off = 0
+
+    def step(self, reward: float, position: np.ndarray) -> float:
+        """Count one step: its reward and where it left the car; returns the car centre's
+        distance to the centre line (a drive may end on it)."""
+        self.total += reward
+        self.steps += 1
+        distance = self.centre.distance(position)
+        self.off += distance > ROAD_HALF_WIDTH
+        return distance
+
+    def result(
+        self, seed: int, tiles_visited: int, lap_finished: bool, oracle_steps: int = 0
+    ) -> DriveResult:
+        return DriveResult(
+            seed=int(seed),
+            reward=float(self.total),
+            lap_fraction=tiles_visited / self.tiles,
+            off_road_fraction=self.off / max(self.steps, 1),
+            lap_finished=bool(lap_finished),
+            steps=self.steps,
+            oracle_steps=oracle_steps,
+        )
+
+
 class Drive:
     """One Gymnasium camera env driving one track: observation, step, bookkeeping, recording.
 
@@ -107,13 +144,11 @@ class Drive:
         self.stack = FrameHistory(*history) if history[0] > 1 else None
         self._see(*self.env.reset(seed=spec.seed))
         self.track = self.base.track
-        self.track_xy = self.track[:, 2:4]
-        self.centre = CentreLine(self.track_xy)
+        self.score = Score(self.track[:, 2:4])
         self.oracle = PurePursuitOracle(self.track, OracleParams(**oracle))
         self.rng = np.random.default_rng([spec.mix_seed, spec.seed, 2])
         self.recorder = EpisodeRecorder() if spec.record_to else None
-        self.total = 0.0
-        self.steps = self.off = self.oracle_steps = 0
+        self.oracle_steps = 0
         self.lap = self.done = False
 
     def _see(self, observation: dict, info: dict) -> None:
@@ -146,10 +181,7 @@ class Drive:
         if self.recorder is not None:
             self.recorder.reward(reward)
         self._see(observation, info)
-        self.total += reward
-        self.steps += 1
-        distance = self.centre.distance(self.base.car_state().position)
-        self.off += distance > ROAD_HALF_WIDTH
+        distance = self.score.step(reward, self.base.car_state().position)
         lost = self.spec.stop_off_road is not None and distance > self.spec.stop_off_road
         if terminated or truncated or lost:
             self.lap, self.done = bool(info["lap_finished"]), True
@@ -170,14 +202,4 @@ class Drive:
             )
             write_episode(self.spec.record_to, self.spec.episode_index, episode)
         self.env.close()
-        return asdict(
-            DriveResult(
-                seed=int(self.spec.seed),
-                reward=float(self.total),
-                lap_fraction=tiles / len(self.track_xy),
-                off_road_fraction=self.off / max(self.steps, 1),
-                lap_finished=bool(self.lap),
-                steps=self.steps,
-                oracle_steps=self.oracle_steps,
-            )
-        )
+        return asdict(self.score.result(self.spec.seed, tiles, self.lap, self.oracle_steps))
