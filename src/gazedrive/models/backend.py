@@ -24,7 +24,8 @@ within the purpose's tolerance:
   must be those of the fp32 model, only computed faster;
 - ``interactive``: :data:`APPROX_TOLERANCE`, int8 allowed.
 
-:class:`BackendPolicy` is the picklable policy factory (like ``RunPolicy``) that
+:class:`BackendPolicy` is the closed-loop policy factory (a
+:class:`gazedrive.parallel.PolicyFactory`, like ``RunPolicy``) that
 ``sim.lockstep.run_groups`` calls in each worker. ONNX graphs are kept in ``RUN/backend/``.
 """
 
@@ -32,6 +33,7 @@ from __future__ import annotations
 
 import hashlib
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -47,6 +49,7 @@ from gazedrive.models.backend_frames import sample_frames
 from gazedrive.models.io import ATTENTION_FILE, WEIGHTS_FILE
 from gazedrive.models.pipeline import Pipeline
 from gazedrive.models.run_info import CONFIG_FILE, RunInfo
+from gazedrive.parallel import PolicyFactory
 
 INT8 = frozenset({"int8", "onnx_int8"})  # change actions: never used for evaluation
 CLOSED_LOOP_BATCH = 5  # = sim.lockstep.GROUP_SIZE (models may not import sim; a test checks)
@@ -63,7 +66,6 @@ TOLERANCES = {"interactive": APPROX_TOLERANCE, "closed_loop": EVAL_TOLERANCE}
 CACHE_FILE = "backend.json"
 GRAPH_DIR = "backend"
 FORMAT = 1
-MEASUREMENTS = 0  # how many times this process timed backends (the cache test reads it)
 
 
 @dataclass
@@ -129,8 +131,6 @@ def measure(
     """Time every offered backend on one thread, interleaved in ``rounds`` so machine load
     hits all alike (median of ``rounds × calls`` calls per batch), and compare its actions
     with torch fp32 on ``frames``. Returns the cache entry (JSON-ready)."""
-    global MEASUREMENTS
-    MEASUREMENTS += 1
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
@@ -194,10 +194,13 @@ def choose_backend(
     refresh: bool = False,
     rounds: int = 5,
     calls: int = 10,
+    timer: Callable[..., dict] | None = None,
 ) -> BackendChoice:
     """The fastest backend of the run's driver on this machine for ``purpose``, within its
     tolerance of torch fp32; measured once per CPU and weights, then read from
-    ``RUN/backend.json`` (``refresh``: measure again)."""
+    ``RUN/backend.json`` (``refresh``: measure again). ``timer`` takes :func:`measure`'s
+    arguments and returns its entry (default :func:`measure`): a caller that must know
+    whether this call timed anything (the cache's test) passes one that counts its calls."""
     run = Path(run)
     if purpose not in PURPOSES:
         raise ValueError(f"purpose must be one of {', '.join(PURPOSES)}, got {purpose!r}")
@@ -211,7 +214,7 @@ def choose_backend(
     pipeline = Pipeline.from_run(run)
     frames, speeds, calibration, cal_speeds, source = sample_frames(run, pipeline)
     graphs = _graph_dir(run, weights)
-    entry = measure(
+    entry = (timer or measure)(
         pipeline,
         frames,
         speeds,
@@ -244,6 +247,8 @@ def load_backend(run: str | Path, name: str):
         raise GazedriveError(f"backend must be one of {', '.join(BACKENDS)}, got {name!r}")
     run = Path(run)
     pipeline = Pipeline.from_run(run)
+    if name == "torch":  # the reference: no graphs, nothing written into the run
+        return pipeline.act
     weights = weights_hash(run)
     calibration = cal_speeds = None
     graphs = _graph_dir(run, weights)
@@ -271,8 +276,8 @@ def check_exact_backend(run: str | Path, name: str) -> float:
     return diff
 
 
-class BackendPolicy:
-    """A driver run as a picklable policy factory, like ``RunPolicy``, on the backend
+class BackendPolicy(PolicyFactory):
+    """A driver run as a closed-loop policy factory, like ``RunPolicy``, on the backend
     :func:`choose_backend` picks for ``purpose`` (chosen here, in the calling process, so
     workers do not time anything) or on ``backend`` if given."""
 
@@ -284,9 +289,5 @@ class BackendPolicy:
         if purpose == "closed_loop" and self.backend in INT8:
             raise GazedriveError(f"{self.backend} changes the actions: never for closed loop")
 
-    def __call__(self):
-        import multiprocessing
-
-        if multiprocessing.parent_process() is not None:  # a worker: one thread per process
-            torch.set_num_threads(1)
+    def build(self):
         return load_backend(self.run, self.backend)
