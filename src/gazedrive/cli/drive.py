@@ -94,7 +94,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=positive_int,
         help="--human: window pixels per frame pixel (default: a view of about 576 px, 6 at 96 px)",
     )
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, writes=lambda args: args.out if args.human else None)
 
 
 def run(args: argparse.Namespace) -> int:
