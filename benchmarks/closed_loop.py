@@ -43,10 +43,10 @@ from gazedrive.models.driver import Driver, DriverConfig
 from gazedrive.models.io import WEIGHTS_FILE, save_model
 from gazedrive.models.pipeline import Pipeline, RunPolicy
 from gazedrive.models.run_info import CONFIG_FILE
+from gazedrive.sim.cameras import CameraView
 from gazedrive.sim.env import CarRacingSimulator
 from gazedrive.sim.lockstep import DriveGroup, DriveSpec, run_groups
 from gazedrive.sim.oracle import PurePursuitOracle
-from gazedrive.sim.view import CameraView
 from gazedrive.train.config import resolve_config
 from lockstep_central import run_drives  # beside this script (its folder is on sys.path)
 

@@ -19,7 +19,7 @@ import numpy as np
 
 from gazedrive.io import atomic_write
 from gazedrive.sim.env import CarRacingSimulator
-from gazedrive.sim.hood import HoodCamera, HoodRenderer
+from gazedrive.sim.hood_camera import HoodCamera, HoodRenderer
 from gazedrive.sim.oracle import PurePursuitOracle
 
 CONFIGS = [(96, 1), (96, 2), (96, 4), (227, 2), (227, 4)]  # (size, supersample)

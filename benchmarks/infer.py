@@ -32,7 +32,7 @@ import numpy as np
 import torch
 
 from gazedrive.machine import describe
-from gazedrive.models import backend as B
+from gazedrive.models import backend as backends
 from gazedrive.models.autotasksal import Net1
 from gazedrive.models.driver import Driver
 from gazedrive.models.pipeline import Pipeline
@@ -62,8 +62,8 @@ def dataset_frames(root: str, pipeline: Pipeline):
 
     reader = DatasetReader(root)
     tests, train = reader.episode_indices("test"), reader.episode_indices("train")
-    frames, speeds = B.episode_frames(reader, tests, pipeline, B.SAMPLES)
-    calibration, cal_speeds = B.episode_frames(reader, train[:1], pipeline, B.SAMPLES)
+    frames, speeds = backends.episode_frames(reader, tests, pipeline, backends.SAMPLES)
+    calibration, cal_speeds = backends.episode_frames(reader, train[:1], pipeline, backends.SAMPLES)
     test_frames = np.concatenate([reader.load_frames(e) for e in tests])
     test_actions = np.concatenate([reader.load_episode(e).actions for e in tests])
     return (frames, speeds, calibration, cal_speeds, f"test episodes of {root}"), (
@@ -72,7 +72,7 @@ def dataset_frames(root: str, pipeline: Pipeline):
     )
 
 
-def chosen_line(choice: B.BackendChoice, use: str) -> str:
+def chosen_line(choice: backends.BackendChoice, use: str) -> str:
     fastest = min(choice.ms, key=lambda b: choice.ms[b][choice.batch])
     why = (
         "fastest measured"
@@ -106,14 +106,14 @@ def main() -> int:
     torch.set_num_threads(1)
     lines = [
         "# gazedrive inference benchmark (one thread; batch 1 = drive --model, "
-        f"batch {B.CLOSED_LOOP_BATCH} = a closed-loop group)",
+        f"batch {backends.CLOSED_LOOP_BATCH} = a closed-loop group)",
         f"command: {' '.join(sys.argv)}",
         f"CPU: {describe()}",
         f"torch {torch.__version__}, onnxruntime {ort.__version__}, "
         f"capability {torch.backends.cpu.get_cpu_capability()}",
         f"load average at start (other processes share these cores): {os.getloadavg()[0]:.2f}",
-        f"tolerances: closed loop {B.EVAL_TOLERANCE:.0e} (no int8), drive --model "
-        f"{B.APPROX_TOLERANCE:.0e} (max |Δaction| to torch fp32)",
+        f"tolerances: closed loop {backends.EVAL_TOLERANCE:.0e} (no int8), drive --model "
+        f"{backends.APPROX_TOLERANCE:.0e} (max |Δaction| to torch fp32)",
         "",
     ]
     print("\n".join(lines), flush=True)
@@ -126,15 +126,15 @@ def main() -> int:
             if args.frames:
                 sample, scored = dataset_frames(args.frames, pipeline)
             else:
-                sample = B.sample_frames(run, pipeline)
+                sample = backends.sample_frames(run, pipeline)
             frames, speeds, calibration, cal_speeds, source = sample
-            entry = B.measure(
+            entry = backends.measure(
                 pipeline, frames, speeds, calibration, cal_speeds, Path(tmp), name,
                 rounds=rounds, calls=max(1, args.repeats // rounds),
             )  # fmt: skip
             entry["frames"] = source
             block = [f"{name} ({pipeline.kind}); |Δaction| on {source}:"]
-            for b in B.BACKENDS:
+            for b in backends.BACKENDS:
                 if b not in entry["ms"]:
                     block.append(f"  {LABELS[b]:30s} not offered: {entry['unavailable'][b]}")
                     continue
@@ -142,10 +142,10 @@ def main() -> int:
                 times = "   ".join(f"batch {n} {t:7.3f} ms" for n, t in ms.items())
                 block.append(f"  {LABELS[b]:30s} {times}   max |Δ| {entry['max_diff'][b]:.1e}")
             for purpose, use in (("interactive", "drive --model"), ("closed_loop", "closed loop")):
-                block.append(chosen_line(B.pick(entry, purpose), use))
+                block.append(chosen_line(backends.pick(entry, purpose), use))
             if scored is not None and "int8" in entry["ms"]:
                 test_frames, test_actions = scored
-                fast = B.build("int8", pipeline, Path(tmp), calibration, cal_speeds, name)
+                fast = backends.build("int8", pipeline, Path(tmp), calibration, cal_speeds, name)
                 fp32_mse = float(((pipeline.act(test_frames) - test_actions) ** 2).mean())
                 int8_mse = float(((fast(test_frames) - test_actions) ** 2).mean())
                 block.append(

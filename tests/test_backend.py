@@ -15,7 +15,7 @@ from gazedrive.cli import main
 from gazedrive.data.frames import history_index
 from gazedrive.eval.closed_loop import held_out_seeds
 from gazedrive.io import read_json, write_json
-from gazedrive.models import backend as B
+from gazedrive.models import backend as backends
 from gazedrive.models.backend_frames import SAMPLES
 from gazedrive.models.io import WEIGHTS_FILE, load_extra, load_model, save_model
 from gazedrive.models.pipeline import Pipeline, RunPolicy
@@ -50,14 +50,14 @@ def speed_run(tiny_dataset, tmp_path_factory):
 
 
 class CountingTimer:
-    """:func:`B.measure` itself, counting its calls: whether a choice timed anything."""
+    """:func:`backends.measure` itself, counting its calls: whether a choice timed anything."""
 
     def __init__(self) -> None:
         self.calls = 0
 
     def __call__(self, *args, **kwargs) -> dict:
         self.calls += 1
-        return B.measure(*args, **kwargs)
+        return backends.measure(*args, **kwargs)
 
 
 def copy_run(run, tmp_path):
@@ -65,24 +65,24 @@ def copy_run(run, tmp_path):
 
 
 def test_closed_loop_batch_is_the_lockstep_group():
-    assert B.CLOSED_LOOP_BATCH == GROUP_SIZE == B.PURPOSES["closed_loop"]
+    assert backends.CLOSED_LOOP_BATCH == GROUP_SIZE == backends.PURPOSES["closed_loop"]
 
 
 def test_choice_is_cached_and_reused(model1, tmp_path):
     run = copy_run(model1, tmp_path)
     timer = CountingTimer()
-    first = B.choose_backend(run, "interactive", **QUICK, timer=timer)
+    first = backends.choose_backend(run, "interactive", **QUICK, timer=timer)
     assert timer.calls == 1 and not first.cached
-    cache = read_json(run / B.CACHE_FILE)
-    entry = cache["machines"][B.machine_key()]
-    assert entry["weights"] == B.weights_hash(run)
-    assert set(entry["ms"]) == set(B.BACKENDS)  # a one-frame Model1 offers all four
-    stamp = (run / B.CACHE_FILE).stat().st_mtime_ns
+    cache = read_json(run / backends.CACHE_FILE)
+    entry = cache["machines"][backends.machine_key()]
+    assert entry["weights"] == backends.weights_hash(run)
+    assert set(entry["ms"]) == set(backends.BACKENDS)  # a one-frame Model1 offers all four
+    stamp = (run / backends.CACHE_FILE).stat().st_mtime_ns
 
-    again = B.choose_backend(run, "interactive", timer=timer)
-    loop = B.choose_backend(run, "closed_loop", timer=timer)
+    again = backends.choose_backend(run, "interactive", timer=timer)
+    loop = backends.choose_backend(run, "closed_loop", timer=timer)
     assert timer.calls == 1  # neither timed anything
-    assert (run / B.CACHE_FILE).stat().st_mtime_ns == stamp
+    assert (run / backends.CACHE_FILE).stat().st_mtime_ns == stamp
     assert again.cached and loop.cached
     assert (again.backend, again.ms) == (first.backend, first.ms)
     # The fastest of the eligible ones at the purpose's batch; closed loop never int8.
@@ -91,51 +91,51 @@ def test_choice_is_cached_and_reused(model1, tmp_path):
         assert all(chosen <= choice.ms[b][choice.batch] for b in choice.eligible())
         assert choice.max_diff[choice.backend] <= choice.tolerance
     assert loop.batch == GROUP_SIZE and again.batch == 1
-    assert loop.backend not in B.INT8 and not set(loop.eligible()) & B.INT8
+    assert loop.backend not in backends.INT8 and not set(loop.eligible()) & backends.INT8
 
 
 def test_another_cpu_or_changed_weights_measure_again(model1, tmp_path):
     run = copy_run(model1, tmp_path)
-    B.choose_backend(run, **QUICK)
+    backends.choose_backend(run, **QUICK)
     # A cache written on another CPU (or library version) does not count here.
-    cache = read_json(run / B.CACHE_FILE)
+    cache = read_json(run / backends.CACHE_FILE)
     cache["machines"] = {
-        "Another CPU [avx2] torch 0 onnxruntime 0": cache["machines"].pop(B.machine_key())
+        "Another CPU [avx2] torch 0 onnxruntime 0": cache["machines"].pop(backends.machine_key())
     }
-    write_json(run / B.CACHE_FILE, cache)
+    write_json(run / backends.CACHE_FILE, cache)
     timer = CountingTimer()
-    assert not B.choose_backend(run, **QUICK, timer=timer).cached
+    assert not backends.choose_backend(run, **QUICK, timer=timer).cached
     assert timer.calls == 1
-    assert len(read_json(run / B.CACHE_FILE)["machines"]) == 2  # both CPUs kept
+    assert len(read_json(run / backends.CACHE_FILE)["machines"]) == 2  # both CPUs kept
 
     # New weights (a retrained driver) void the entry and its ONNX graphs.
-    old = B.weights_hash(run)
+    old = backends.weights_hash(run)
     driver = load_model(run / WEIGHTS_FILE)
     with torch.no_grad():
         driver.head.bias += 0.01
     save_model(run / WEIGHTS_FILE, driver, load_extra(run / WEIGHTS_FILE))
-    assert B.weights_hash(run) != old
-    assert not B.choose_backend(run, **QUICK, timer=timer).cached
+    assert backends.weights_hash(run) != old
+    assert not backends.choose_backend(run, **QUICK, timer=timer).cached
     assert timer.calls == 2
-    graphs = sorted(p.name for p in (run / B.GRAPH_DIR).glob("*.onnx"))
-    assert graphs and all(g.startswith(B.weights_hash(run)[:12]) for g in graphs)
+    graphs = sorted(p.name for p in (run / backends.GRAPH_DIR).glob("*.onnx"))
+    assert graphs and all(g.startswith(backends.weights_hash(run)[:12]) for g in graphs)
 
 
 def test_every_backend_within_its_tolerance_of_torch_fp32(model1, tiny_dataset, tmp_path):
     run = copy_run(model1, tmp_path)
     frames = tiny_dataset.load_frames(4)[::3]  # the test episode: real frames
     reference = Pipeline.from_run(run).act(frames)
-    limits = {"torch": 0.0, "onnx": B.EVAL_TOLERANCE}
-    for name in B.BACKENDS:
-        act = B.load_backend(run, name)
+    limits = {"torch": 0.0, "onnx": backends.EVAL_TOLERANCE}
+    for name in backends.BACKENDS:
+        act = backends.load_backend(run, name)
         got = act(frames)
         assert got.shape == (len(frames), 3) and got.dtype == np.float32
         diff = float(np.abs(got - reference).max())
-        assert diff <= limits.get(name, B.APPROX_TOLERANCE), name
+        assert diff <= limits.get(name, backends.APPROX_TOLERANCE), name
         # One frame alone as in a batch, up to the last bits a batch size changes.
         np.testing.assert_allclose(act(frames[0]), got[0], rtol=0, atol=1e-6)
-    choice = B.choose_backend(run, **QUICK)
-    assert choice.max_diff["onnx"] <= B.EVAL_TOLERANCE
+    choice = backends.choose_backend(run, **QUICK)
+    assert choice.max_diff["onnx"] <= backends.EVAL_TOLERANCE
     assert choice.frames.startswith(f"{SAMPLES} frames of")  # real frames, not random
 
 
@@ -149,29 +149,29 @@ def test_speed_and_history_drivers_run_through_onnx_not_int8(which, request, tin
         frames = frames[history_index(np.zeros(len(frames)), k, stride)]
     frames = frames[::10]
     speeds = np.linspace(0, 90, len(frames)).astype(np.float32)
-    onnx = B.load_backend(run, "onnx")
+    onnx = backends.load_backend(run, "onnx")
     got = onnx(frames, speeds)
-    assert np.abs(got - pipeline.act(frames, speeds)).max() <= B.EVAL_TOLERANCE
+    assert np.abs(got - pipeline.act(frames, speeds)).max() <= backends.EVAL_TOLERANCE
     assert not np.allclose(got, onnx(frames, speeds + 40))  # the speed reaches the graph
     with pytest.raises(ValueError, match="speed"):
         onnx(frames)
-    with pytest.raises(B.Unavailable, match="int8"):
-        B.load_backend(run, "int8")
-    choice = B.choose_backend(run, **QUICK)
+    with pytest.raises(backends.Unavailable, match="int8"):
+        backends.load_backend(run, "int8")
+    choice = backends.choose_backend(run, **QUICK)
     assert "int8" in choice.unavailable and "int8" not in choice.ms
     assert {"torch", "onnx"} <= set(choice.ms)
 
 
 def test_closed_loop_refuses_int8(model1):
-    with pytest.raises(B.GazedriveError, match="never for closed loop"):
-        B.BackendPolicy(model1, "closed_loop", backend="int8")
+    with pytest.raises(backends.GazedriveError, match="never for closed loop"):
+        backends.BackendPolicy(model1, "closed_loop", backend="int8")
 
 
 @pytest.mark.parametrize("which", ["model1", "history_run"])
 def test_backend_policy_drives_closed_loop_as_run_policy(which, request, tiny_dataset):
     run = request.getfixturevalue(which)
-    policy = pickle.loads(pickle.dumps(B.BackendPolicy(run, "closed_loop", backend="onnx")))
-    auto = B.BackendPolicy(run, "closed_loop")
+    policy = pickle.loads(pickle.dumps(backends.BackendPolicy(run, "closed_loop", backend="onnx")))
+    auto = backends.BackendPolicy(run, "closed_loop")
     assert policy.history == auto.history == RunPolicy(run).history
     assert auto.backend in ("torch", "onnx")
     camera, size = tiny_dataset.dataset_info.camera, tiny_dataset.dataset_info.height
@@ -190,7 +190,7 @@ def test_drive_model_takes_the_backend(model1, tmp_path, capsys):
     run = copy_run(model1, tmp_path)
     assert main(["drive", "--model", str(run), "--max-steps", "20", "--backend", "onnx"]) == 0
     assert "backend onnx" in capsys.readouterr().out
-    B.choose_backend(run, **QUICK)  # auto then reads the cache
+    backends.choose_backend(run, **QUICK)  # auto then reads the cache
     assert main(["drive", "--model", str(run), "--max-steps", "20"]) == 0
     out = capsys.readouterr().out
     assert "cached" in out and "backend: " in out

@@ -1,4 +1,4 @@
-"""Options built from config dataclasses (gazedrive.cli.options), and the verbs built with it."""
+"""Options built from config dataclasses (gazedrive.cli.config_options), and the verbs built with it."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 import pytest
 
 from gazedrive.cli import main
-from gazedrive.cli.options import (
+from gazedrive.cli.config_options import (
     add_config_options,
     config_from_args,
     exposed_fields,

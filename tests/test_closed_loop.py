@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from fixtures.benchmarks import benchmark_module
-from gazedrive import constants as K
+from gazedrive import constants
 from gazedrive.eval.closed_loop import (
     OraclePolicy,
     distance_to_centre_line,
@@ -185,7 +185,7 @@ def test_closed_loop_shows_the_driver_the_camera_it_was_recorded_with(tmp_path, 
     config = CollectConfig(episodes=1, max_steps=25, camera=camera, frame_size=size)
     collect(config, tmp_path / "data", progress=False)
     episode = DatasetReader(tmp_path / "data").load_episode(0)
-    executed = episode.table[list(K.EXECUTED_COLUMNS)].to_numpy(np.float32)
+    executed = episode.table[list(constants.EXECUTED_COLUMNS)].to_numpy(np.float32)
     policy = ReplayPolicy(executed)
     drive(policy, config.track_seed(0), max_steps=25, camera=camera, frame_size=size)
     assert np.array_equal(np.stack(policy.seen), episode.frames)

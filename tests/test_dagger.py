@@ -17,7 +17,7 @@ import onnxruntime as ort
 import pytest
 
 from fixtures.training import REPO
-from gazedrive import constants as K
+from gazedrive import constants
 from gazedrive.data.reader import DatasetReader
 from gazedrive.errors import GazedriveError
 from gazedrive.models.export import export_onnx
@@ -64,7 +64,7 @@ def replay_labels(episode) -> np.ndarray:
     try:
         sim.reset(episode.meta["seed"])
         oracle = PurePursuitOracle(sim.track())
-        executed = episode.table[list(K.EXECUTED_COLUMNS)].to_numpy(np.float32)
+        executed = episode.table[list(constants.EXECUTED_COLUMNS)].to_numpy(np.float32)
         labels = []
         for action in executed:
             labels.append(oracle.act(sim.car_state()).action)
@@ -82,13 +82,13 @@ def test_a_dagger_round_appends_oracle_labelled_episodes_that_training_reads(
     reader = DatasetReader(out / "data")
     added = dagger_episodes(reader)
     assert len(added) == 2 and [r["round"] for r in state["rounds"]] == [0, 1]
-    rows = reader.episodes.set_index(K.EPISODE_INDEX).loc[added]
+    rows = reader.episodes.set_index(constants.EPISODE_INDEX).loc[added]
     assert set(rows["split"]) == {"train"} and set(rows["round"]) == {1}
     assert set(rows["beta"]) == {0.5} and set(rows["source"]) == {"dagger"}
     for index in added:
         episode = reader.load_episode(index)
         assert np.allclose(episode.actions, replay_labels(episode), atol=1e-6)
-        executed = episode.table[list(K.EXECUTED_COLUMNS)].to_numpy(np.float32)
+        executed = episode.table[list(constants.EXECUTED_COLUMNS)].to_numpy(np.float32)
         assert not np.allclose(executed, episode.actions)  # the driver had the wheel at times
     # The base episodes are there too (linked), and round 1 trained on all of them.
     base = DatasetReader(json.loads((speed_driver / "config.json").read_text())["data"])

@@ -24,7 +24,7 @@ from gazedrive.data.reader import DatasetReader
 from gazedrive.gaze.live.mouse import ORACLE_COLUMNS
 from gazedrive.gaze.live.window import STRIP_PX
 from gazedrive.gaze.stream import read_stream
-from gazedrive.sim.view import CameraView
+from gazedrive.sim.cameras import CameraView
 
 pytestmark = pytest.mark.skipif(
     shutil.which("Xvfb") is None or shutil.which("xdotool") is None,

@@ -12,11 +12,11 @@ import torch
 
 from fixtures.training import salmaps_dataset, trained
 from gazedrive.data.reader import DatasetReader
-from gazedrive.models import losses as L
 from gazedrive.models.attention import attention_map
 from gazedrive.models.driver import Driver, DriverConfig, gaze_dropout
 from gazedrive.models.export import export_onnx
 from gazedrive.models.io import ATTENTION_FILE
+from gazedrive.models.losses import coverage_loss, gaze_keep
 from gazedrive.models.pipeline import Pipeline
 from gazedrive.train.config import resolve_config
 from gazedrive.train.loop import fit
@@ -32,28 +32,28 @@ def test_coverage_loss_by_hand():
     logits = torch.tensor([[[math.log(2.0), 0.0], [0.0, 0.0]]])  # softmax: [2, 1, 1, 1] / 5
     # KL(G ‖ A) = 1 · log(1 / 0.4) (the zero entries of G add nothing).
     expected = math.log(1 / 0.4)
-    assert L.coverage_loss(logits, gaze).item() == pytest.approx(expected, rel=1e-6)
+    assert coverage_loss(logits, gaze).item() == pytest.approx(expected, rel=1e-6)
     # A spread gaze: G = [0.5, 0.5, 0, 0] → 0.5·log(0.5/0.4) + 0.5·log(0.5/0.2).
     gaze[0, :2, 2:] = 0.5
     spread = 0.5 * math.log(0.5 / 0.4) + 0.5 * math.log(0.5 / 0.2)
-    assert L.coverage_loss(logits, gaze).item() == pytest.approx(spread, rel=1e-6)
+    assert coverage_loss(logits, gaze).item() == pytest.approx(spread, rel=1e-6)
     # No gaze → 0; a perfect cover → 0.
-    assert L.coverage_loss(logits, torch.zeros(1, 4, 4)).item() == 0.0
-    assert L.coverage_loss(torch.zeros(1, 2, 2), torch.ones(1, 4, 4)).item() == pytest.approx(
+    assert coverage_loss(logits, torch.zeros(1, 4, 4)).item() == 0.0
+    assert coverage_loss(torch.zeros(1, 2, 2), torch.ones(1, 4, 4)).item() == pytest.approx(
         0, abs=1e-7
     )
-    both = L.coverage_loss(logits.repeat(2, 1, 1), torch.stack([gaze[0], gaze[0] * 0]), "none")
+    both = coverage_loss(logits.repeat(2, 1, 1), torch.stack([gaze[0], gaze[0] * 0]), "none")
     assert both.tolist() == pytest.approx([spread, 0.0], rel=1e-6)
 
 
 def test_gaze_keep_by_hand():
     gaze = torch.tensor([[[0.0, 2.0], [1.0, 0.0]]])
-    keep = L.gaze_keep(gaze, 0.3)
+    keep = gaze_keep(gaze, 0.3)
     assert keep.shape == (1, 1, 2, 2)
     assert keep.flatten().tolist() == pytest.approx([0.3, 1.0, 0.65, 0.3])
-    assert torch.equal(L.gaze_keep(torch.zeros(1, 2, 2), 0.3), torch.ones(1, 1, 2, 2))
+    assert torch.equal(gaze_keep(torch.zeros(1, 2, 2), 0.3), torch.ones(1, 1, 2, 2))
     with pytest.raises(ValueError, match="keep_min"):
-        L.gaze_keep(gaze, 0.0)
+        gaze_keep(gaze, 0.0)
 
 
 def test_gaze_dropout_keeps_with_the_map_and_rescales():

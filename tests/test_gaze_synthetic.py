@@ -13,8 +13,8 @@ from gazedrive.errors import GazedriveError
 from gazedrive.gaze.stream import read_stream
 from gazedrive.gaze.sync.clock import fit_clock
 from gazedrive.gaze.synth.episodes import SynthGazeConfig, synth_dataset, synthesize
-from gazedrive.sim.camera import FULL_ZOOM, TopDownCamera
-from gazedrive.sim.view import camera_for
+from gazedrive.sim.cameras import camera_for
+from gazedrive.sim.top_camera import FULL_ZOOM, TopDownCamera
 
 CONFIG = SynthGazeConfig()
 

@@ -12,7 +12,7 @@ import pytest
 from gymnasium.envs.box2d.car_racing import GRASS_DIM, TRACK_WIDTH
 
 from gazedrive.sim.env import CarRacingSimulator
-from gazedrive.sim.hood import HoodCamera, HoodRenderer, render_hood
+from gazedrive.sim.hood_camera import HoodCamera, HoodRenderer, render_hood
 from gazedrive.sim.oracle import PurePursuitOracle
 
 BG = (102, 204, 102)  # CarRacing's default field and grass colours

@@ -253,7 +253,7 @@ def test_the_checker_catches_each_kind_of_violation(tmp_path):
     problems = layer_violations(edges)
     assert len(problems) == 4, problems
     joined = "\n".join(problems)
-    assert "gazedrive.io (layer 0.3) imports gazedrive.config (layer 0.4)" in joined
+    assert "gazedrive.io (layer 0.3) imports gazedrive.config (layer 0.5)" in joined
     assert "gazedrive.data.a (layer 1) imports gazedrive.sim.c (layer 2)" in joined
     assert "gazedrive.sim.b (layer 2) imports gazedrive.models.m (layer 2)" in joined
     assert "sideways" in joined and "upward" in joined

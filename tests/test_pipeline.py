@@ -15,7 +15,7 @@ from fixtures.training import salmaps_dataset, trained
 from gazedrive.cli import main as cli_main
 from gazedrive.data.reader import DatasetReader
 from gazedrive.errors import GazedriveError
-from gazedrive.models.fast import fast_pipeline
+from gazedrive.models.int8 import fast_pipeline
 from gazedrive.models.pipeline import Pipeline
 from gazedrive.train.tasks import driver_input, precompute_attention
 

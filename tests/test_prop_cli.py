@@ -15,7 +15,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from gazedrive.cli import build_parser
-from gazedrive.cli.options import config_from_args, given_options
+from gazedrive.cli.config_options import config_from_args, given_options
 from gazedrive.errors import GazedriveError
 from gazedrive.eval.evaluate import EvaluateConfig
 from gazedrive.gaze.maps.saliency import SaliencyConfig

@@ -19,7 +19,7 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from gazedrive import constants as K
+from gazedrive import constants
 from gazedrive.errors import GazedriveError
 from gazedrive.gaze.stream import (
     MAX_PIXELS,
@@ -166,7 +166,7 @@ def _file_property(workdir: Path, table: pa.Table, meta: bytes | None) -> None:
     path = workdir / "gaze" / "ep_000000.parquet"
     path.parent.mkdir(exist_ok=True)
     if meta is not None:
-        table = table.replace_schema_metadata({K.PARQUET_META_KEY: meta})
+        table = table.replace_schema_metadata({constants.PARQUET_META_KEY: meta})
     pq.write_table(table, path)
     check_stream_file(path)
 
@@ -189,7 +189,7 @@ def _damage_property(workdir: Path, case, edits: list[tuple[int, bytes]]) -> Non
     path = workdir / "gaze" / "ep_000001.parquet"
     path.parent.mkdir(exist_ok=True)
     if meta is not None:
-        table = table.replace_schema_metadata({K.PARQUET_META_KEY: meta})
+        table = table.replace_schema_metadata({constants.PARQUET_META_KEY: meta})
     pq.write_table(table, path)
     data = bytearray(path.read_bytes())
     for at, chunk in edits:

@@ -12,7 +12,7 @@ import torch
 
 from fixtures.datasets import make_dataset
 from gazedrive.data.salmaps import SalmapsReader
-from gazedrive.eval import saliency_eval as S
+from gazedrive.eval import saliency_eval
 from gazedrive.eval.evaluate import EvaluateConfig, saliency
 from gazedrive.eval.salmetrics import METRICS
 from gazedrive.gaze.maps.saliency import SaliencyConfig, salmaps_dataset
@@ -44,14 +44,14 @@ def hood64(tmp_path_factory):
 
 def test_attention_maps_of_64px_frames_come_back_at_64px(hood64):
     reader, salmaps, runs = hood64
-    frames, maps, fix = S.ground_truth(reader, salmaps, reader.episode_indices())
+    frames, maps, fix = saliency_eval.ground_truth(reader, salmaps, reader.episode_indices())
     assert frames.shape[1:] == (SIDE, SIDE, 3) and maps.shape[1:] == (SIDE, SIDE)
     hud = reader.dataset_info.hud_rows
     for folder in ("roadsal", "net1"):
-        pred = S.attention_maps(runs[folder], frames, hud, batch_size=16)
+        pred = saliency_eval.attention_maps(runs[folder], frames, hud, batch_size=16)
         assert pred.shape == (len(frames), SIDE, SIDE) and pred.dtype == np.float32
         assert np.isfinite(pred).all() and pred.min() >= 0.0 and pred.max() <= 1.0
-        scores = S.score_maps(pred, maps, fix)
+        scores = saliency_eval.score_maps(pred, maps, fix)
         assert set(scores) == set(METRICS) and all(np.isfinite(v) for v in scores.values())
 
 

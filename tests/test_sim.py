@@ -7,9 +7,9 @@ import pytest
 
 from fixtures.colors import is_grass, is_road
 from gazedrive.data.frames import mask_hud
-from gazedrive.sim.camera import FULL_ZOOM, TopDownCamera, zoom_at
 from gazedrive.sim.env import CarRacingSimulator
 from gazedrive.sim.oracle import OracleParams, PurePursuitOracle
+from gazedrive.sim.top_camera import FULL_ZOOM, TopDownCamera, zoom_at
 
 
 def drive(seed: int, steps: int | None = None):
@@ -132,7 +132,7 @@ def test_simulator_rejects_bad_actions():
 
 def test_a_simulator_without_top_frames_drives_the_same_hood_drive():
     """Skipping the env's own top-down frame changes nothing a hood drive sees or earns."""
-    from gazedrive.sim.view import CameraView
+    from gazedrive.sim.cameras import CameraView
 
     view = CameraView("hood", 64)
     drives = []

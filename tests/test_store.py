@@ -10,7 +10,7 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 
-from gazedrive import constants as K
+from gazedrive import constants
 from gazedrive.data.episode import Episode, split_for_episode
 from gazedrive.data.info import DatasetInfo, write_info
 from gazedrive.data.reader import DatasetReader
@@ -37,8 +37,8 @@ def synthetic_episode(n: int = 7, seed: int = 0) -> Episode:
     frames = rng.integers(0, 256, size=(n, 96, 96, 3), dtype=np.uint8)
     table = pd.DataFrame(
         {
-            K.FRAME_INDEX: np.arange(n, dtype=np.int32),
-            K.TIMESTAMP: np.arange(n) / 50.0,
+            constants.FRAME_INDEX: np.arange(n, dtype=np.int32),
+            constants.TIMESTAMP: np.arange(n) / 50.0,
             "steer": rng.uniform(-1, 1, n).astype(np.float32),
             "gas": rng.uniform(0, 1, n).astype(np.float32),
             "brake": rng.uniform(0, 1, n).astype(np.float32),
@@ -82,14 +82,19 @@ def test_files_read_with_pandas_and_numpy_alone(tiny_dataset):
 
 def test_recorded_timestamps_strictly_increase(tiny_dataset):
     for i in tiny_dataset.episode_indices():
-        t = tiny_dataset.load_table(i)[K.TIMESTAMP].to_numpy()
+        t = tiny_dataset.load_table(i)[constants.TIMESTAMP].to_numpy()
         assert np.all(np.diff(t) > 0)
         assert t[0] == 0.0 and np.allclose(np.diff(t), 1 / 50)
 
 
 def test_recorded_episode_holds_every_promised_field(tiny_dataset):
     ep = tiny_dataset.load_episode(1)
-    for column in (*K.ACTION_COLUMNS, *K.EXECUTED_COLUMNS, *K.POSE_COLUMNS, *K.TARGET_COLUMNS):
+    for column in (
+        *constants.ACTION_COLUMNS,
+        *constants.EXECUTED_COLUMNS,
+        *constants.POSE_COLUMNS,
+        *constants.TARGET_COLUMNS,
+    ):
         assert column in ep.table and np.isfinite(ep.table[column]).all()
     assert ep.track.shape[1] == 4 and len(ep.track) > 100
     assert ep.meta["seed"] == 1 and "sync_markers" in ep.meta

@@ -21,7 +21,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from gazedrive import constants as K
+from gazedrive import constants
 from gazedrive.cli import main
 from gazedrive.data.checks import ACTION_RANGES, ACTION_TOLERANCE
 from gazedrive.data.episode import Episode
@@ -41,11 +41,11 @@ def ds(tiny_dataset, tmp_path) -> Path:
 
 
 def data_file(root: Path, i: int = 0) -> Path:
-    return root / K.DATA_DIR / f"ep_{i:06d}.parquet"
+    return root / constants.DATA_DIR / f"ep_{i:06d}.parquet"
 
 
 def frames_file(root: Path, i: int = 0) -> Path:
-    return root / K.FRAMES_DIR / f"ep_{i:06d}.npz"
+    return root / constants.FRAMES_DIR / f"ep_{i:06d}.npz"
 
 
 def rewrite_column(root: Path, column: str, values, i: int = 0) -> None:
@@ -78,7 +78,7 @@ def one_line_error(call, *patterns: str) -> str:
 
 
 def test_info_json_as_a_list_or_latin1_is_refused(ds):
-    info = ds / K.META_DIR / K.INFO_FILE
+    info = ds / constants.META_DIR / constants.INFO_FILE
     info.write_text("[1, 2, 3]")
     one_line_error(lambda: DatasetReader(ds), "info.json", "JSON object", "list")
     info.write_bytes('{"env_id": "Café"}'.encode("latin-1"))
@@ -91,7 +91,7 @@ def test_info_json_as_a_list_or_latin1_is_refused(ds):
     "shape", [[96, 96], [96, 96, 4], [96, -1, 3], "96x96x3", [96.0, 96, 3], [True, 96, 3]]
 )
 def test_bad_frame_shape_in_info_json_is_refused(ds, shape):
-    info = ds / K.META_DIR / K.INFO_FILE
+    info = ds / constants.META_DIR / constants.INFO_FILE
     content = json.loads(info.read_text())
     content["frame_shape"] = shape
     info.write_text(json.dumps(content))
@@ -102,17 +102,17 @@ def test_bad_frame_shape_in_info_json_is_refused(ds, shape):
 
 
 def test_corrupt_index_is_computed_in_memory_and_never_written(ds):
-    index = ds / K.META_DIR / K.EPISODES_FILE
+    index = ds / constants.META_DIR / constants.EPISODES_FILE
     index.write_bytes(b"PAR1 definitely not parquet")
     reader = DatasetReader(ds)
     assert reader.episode_indices() == [0, 1, 2, 3, 4]
-    assert reader.episode_indices(K.SPLIT_TEST) == [4]
+    assert reader.episode_indices(constants.SPLIT_TEST) == [4]
     assert index.read_bytes() == b"PAR1 definitely not parquet"  # read-only: not repaired
     one_line_error(reader.read_index, "episodes.parquet", "corrupt episode index")
 
 
 def test_reader_never_writes(ds):
-    (ds / K.META_DIR / K.EPISODES_FILE).unlink()
+    (ds / constants.META_DIR / constants.EPISODES_FILE).unlink()
 
     def snapshot():
         return {
@@ -122,14 +122,14 @@ def test_reader_never_writes(ds):
     before = snapshot()
     reader = DatasetReader(ds)
     eps = reader.episodes
-    assert list(eps[K.EPISODE_INDEX]) == [0, 1, 2, 3, 4]
+    assert list(eps[constants.EPISODE_INDEX]) == [0, 1, 2, 3, 4]
     assert list(eps["split"]) == ["train"] * 4 + ["test"]
     for i in reader.episode_indices():
         reader.load_episode(i)
         reader.load_track(i)
     assert sum(1 for _ in reader.iter_frames(0)) == 150
     assert snapshot() == before
-    assert not (ds / K.META_DIR / K.EPISODES_FILE).exists()
+    assert not (ds / constants.META_DIR / constants.EPISODES_FILE).exists()
 
 
 # ---------------------------------------------------------------- data parquet
@@ -189,7 +189,7 @@ def test_bad_timestamps_are_refused(ds, bad):
         t[-1] = np.inf
     else:
         t[20] = t[18]
-    rewrite_column(ds, K.TIMESTAMP, t)
+    rewrite_column(ds, constants.TIMESTAMP, t)
     message = one_line_error(lambda: DatasetReader(ds).load_episode(0), "ep_000000.parquet")
     assert "timestamp" in message and ("decreases" in message or "finite" in message)
 
@@ -197,15 +197,17 @@ def test_bad_timestamps_are_refused(ds, bad):
 def test_metadata_naming_another_episode_is_refused(ds):
     path = data_file(ds, 2)
     table = pq.read_table(path)
-    meta = json.loads(table.schema.metadata[K.PARQUET_META_KEY])
-    meta[K.EPISODE_INDEX] = 3
-    pq.write_table(table.replace_schema_metadata({K.PARQUET_META_KEY: json.dumps(meta)}), path)
+    meta = json.loads(table.schema.metadata[constants.PARQUET_META_KEY])
+    meta[constants.EPISODE_INDEX] = 3
+    pq.write_table(
+        table.replace_schema_metadata({constants.PARQUET_META_KEY: json.dumps(meta)}), path
+    )
     one_line_error(lambda: DatasetReader(ds).load_meta(2), "ep_000002.parquet", "episode_index")
 
 
 def test_damaged_pandas_metadata_is_refused(ds):
     # Found by the property test: a flipped byte in "numpy_type" made to_pandas raise KeyError.
-    path = ds / K.META_DIR / K.EPISODES_FILE
+    path = ds / constants.META_DIR / constants.EPISODES_FILE
     table = pq.read_table(path)
     meta = dict(table.schema.metadata)
     meta[b"pandas"] = meta[b"pandas"].replace(b"numpy_type", b"numpy_txpe")
@@ -280,7 +282,7 @@ def test_check_damaged_dataset_names_each_file(ds, capsys):
     values = pq.read_table(data_file(ds, 3)).column("brake").to_numpy().copy()
     values[5] = np.nan
     rewrite_column(ds, "brake", values, i=3)
-    (ds / K.META_DIR / K.EPISODES_FILE).write_bytes(b"junk")
+    (ds / constants.META_DIR / constants.EPISODES_FILE).write_bytes(b"junk")
     assert main(["check", str(ds)]) == 2
     lines = capsys.readouterr().out.strip().splitlines()
     assert any(str(path) in line for line in lines)
@@ -294,7 +296,7 @@ def test_check_reports_a_stale_index_and_bad_info(ds, capsys):
     assert main(["check", str(ds)]) == 2
     out = capsys.readouterr().out
     assert "ep_000007.parquet" in out
-    (ds / K.META_DIR / K.INFO_FILE).write_text("[]")
+    (ds / constants.META_DIR / constants.INFO_FILE).write_text("[]")
     assert main(["check", str(ds)]) == 2
     lines = capsys.readouterr().out.strip().splitlines()
     assert "info.json" in lines[0] and len(lines) == 2
@@ -306,7 +308,7 @@ def test_check_gaze_sync_salmaps(tiny_dataset, tmp_path, capsys):
     for i in (1, 2, 3, 4):  # one episode keeps the test quick
         data_file(root, i).unlink()
         frames_file(root, i).unlink()
-    (root / K.META_DIR / K.EPISODES_FILE).unlink()
+    (root / constants.META_DIR / constants.EPISODES_FILE).unlink()
     assert main(["check", str(root), "--gaze"]) == 2  # none yet: asked for, so a problem
     assert "no gaze streams" in capsys.readouterr().out
     assert main(["gaze", "synth", str(root), "--no-progress"]) == 0
@@ -320,16 +322,16 @@ def test_check_gaze_sync_salmaps(tiny_dataset, tmp_path, capsys):
     rebuild_index(root)
     assert main(["check", str(root), "--gaze", "--sync", "--salmaps"]) == 0
     capsys.readouterr()
-    maps = next((root / K.SALMAPS_DIR).glob("*/ep_000000.npz"))
+    maps = next((root / constants.SALMAPS_DIR).glob("*/ep_000000.npz"))
     with zipfile.ZipFile(maps) as z:
         member = z.getinfo("maps.npy")
     raw = bytearray(maps.read_bytes())  # damage the compressed maps (zlib.error inside)
     start = member.header_offset + 30 + len(member.filename) + len(member.extra) + 64
     raw[start : start + 100] = os.urandom(100)
     maps.write_bytes(bytes(raw))
-    sync = next((root / K.SYNC_DIR).glob("*/ep_000000.parquet"))
+    sync = next((root / constants.SYNC_DIR).glob("*/ep_000000.parquet"))
     sync.write_bytes(b"broken")
-    gaze = root / K.GAZE_DIR / "ep_000000.parquet"
+    gaze = root / constants.GAZE_DIR / "ep_000000.parquet"
     gaze.write_bytes(gaze.read_bytes()[:-30])
     assert main(["check", str(root), "--gaze", "--sync", "--salmaps"]) == 2
     out = capsys.readouterr().out
@@ -385,8 +387,8 @@ def _small_dataset(root: Path) -> None:
     n = 6
     table = pd.DataFrame(
         {
-            K.FRAME_INDEX: np.arange(n, dtype=np.int32),
-            K.TIMESTAMP: np.arange(n) / 50.0,
+            constants.FRAME_INDEX: np.arange(n, dtype=np.int32),
+            constants.TIMESTAMP: np.arange(n) / 50.0,
             "steer": rng.uniform(-1, 1, n).astype(np.float32),
             "gas": rng.uniform(0, 1, n).astype(np.float32),
             "brake": rng.uniform(0, 1, n).astype(np.float32),
@@ -408,10 +410,10 @@ def template(tmp_path_factory) -> Path:
 
 
 _FILES = [
-    f"{K.DATA_DIR}/ep_000000.parquet",
-    f"{K.FRAMES_DIR}/ep_000000.npz",
-    f"{K.META_DIR}/{K.INFO_FILE}",
-    f"{K.META_DIR}/{K.EPISODES_FILE}",
+    f"{constants.DATA_DIR}/ep_000000.parquet",
+    f"{constants.FRAMES_DIR}/ep_000000.npz",
+    f"{constants.META_DIR}/{constants.INFO_FILE}",
+    f"{constants.META_DIR}/{constants.EPISODES_FILE}",
 ]
 
 _byte_mutation = st.tuples(
@@ -446,7 +448,7 @@ def _read_everything(root: Path) -> None:
         assert np.isfinite(t).all() and (np.diff(t) >= 0).all()
         actions = ep.actions.astype(np.float64)
         assert np.isfinite(actions).all()
-        for j, name in enumerate(K.ACTION_COLUMNS):
+        for j, name in enumerate(constants.ACTION_COLUMNS):
             low, high = ACTION_RANGES[name]
             assert (actions[:, j] >= low - ACTION_TOLERANCE).all()
             assert (actions[:, j] <= high + ACTION_TOLERANCE).all()
@@ -489,7 +491,7 @@ _values = st.floats(allow_nan=True, allow_infinity=True, width=32)
 
 @settings(max_examples=150, deadline=None)
 @given(
-    column=st.sampled_from([K.TIMESTAMP, *K.ACTION_COLUMNS]),
+    column=st.sampled_from([constants.TIMESTAMP, *constants.ACTION_COLUMNS]),
     values=st.lists(_values, min_size=6, max_size=6),
     dtype=st.sampled_from([np.uint8, np.int16, np.float32, np.float64, np.bool_]),
     shape=st.sampled_from([(6, 8, 8, 3), (6, 8, 8, 4), (6, 8, 8), (6, 9, 8, 3), (5, 8, 8, 3)]),

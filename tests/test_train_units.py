@@ -12,11 +12,18 @@ import torch
 from safetensors.torch import load_file, save_file
 
 from fixtures.training import FIXTURE_HASH, salmaps_dataset
-from gazedrive.data import datasets as D
+from gazedrive.data import datasets
 from gazedrive.data.reader import DatasetReader
 from gazedrive.data.salmaps import SalmapsReader
 from gazedrive.errors import GazedriveError
-from gazedrive.train import checkpoint as C
+from gazedrive.train.checkpoint import (
+    load_latest,
+    load_optimizer_state,
+    optimizer_state,
+    rng_state,
+    save_checkpoint,
+    set_rng_state,
+)
 from gazedrive.train.schedules import KerasSGD, keras_lr
 
 
@@ -55,12 +62,12 @@ def test_optimizer_state_round_trips_through_checkpoint_files(tmp_path, name):
     model, opt = setup()
     for s in range(3):
         step(model, opt, s)
-    tensors, scalars = C.optimizer_state(opt)
+    tensors, scalars = optimizer_state(opt)
     save_file({k: v.contiguous() for k, v in tensors.items()}, str(tmp_path / "o.safetensors"))
     (tmp_path / "o.json").write_text(json.dumps(scalars))
     model2, opt2 = setup()
     model2.load_state_dict(model.state_dict())
-    C.load_optimizer_state(
+    load_optimizer_state(
         opt2,
         load_file(str(tmp_path / "o.safetensors")),
         json.loads((tmp_path / "o.json").read_text()),
@@ -73,18 +80,16 @@ def test_optimizer_state_round_trips_through_checkpoint_files(tmp_path, name):
 
 
 def test_rng_state_round_trips_as_json():
-    state = json.loads(json.dumps(C.rng_state()))
+    state = json.loads(json.dumps(rng_state()))
     a = (torch.rand(3), np.random.rand(3))
-    C.set_rng_state(state)
+    set_rng_state(state)
     b = (torch.rand(3), np.random.rand(3))
     assert torch.equal(a[0], b[0]) and np.array_equal(a[1], b[1])
 
 
 def test_checkpoints_keep_the_last_two_and_the_json_is_the_commit_point(tmp_path):
     for epoch in range(4):
-        C.save_checkpoint(
-            tmp_path, epoch, {"model.w": torch.full((2,), float(epoch))}, {"x": epoch}
-        )
+        save_checkpoint(tmp_path, epoch, {"model.w": torch.full((2,), float(epoch))}, {"x": epoch})
     assert sorted(p.name for p in (tmp_path / "checkpoint").iterdir()) == [
         "epoch_0002.json",
         "epoch_0002.safetensors",
@@ -93,27 +98,27 @@ def test_checkpoints_keep_the_last_two_and_the_json_is_the_commit_point(tmp_path
     ]
     # A kill between the two files of epoch 4 leaves only its tensors: epoch 3 is loaded.
     save_file({"model.w": torch.zeros(2)}, str(tmp_path / "checkpoint" / "epoch_0004.safetensors"))
-    tensors, state = C.load_latest(tmp_path)
+    tensors, state = load_latest(tmp_path)
     assert state["epoch"] == 3 and tensors["model.w"].tolist() == [3.0, 3.0]
 
 
 def test_split_is_by_episode_and_never_touches_the_test_split(tiny_dataset):
-    fit, val = D.split_episodes(tiny_dataset, 0.2, 0)
+    fit, val = datasets.split_episodes(tiny_dataset, 0.2, 0)
     test = set(tiny_dataset.episode_indices("test"))
     assert test == {4}
     assert not (set(fit) | set(val)) & test
     assert sorted(fit + val) == tiny_dataset.episode_indices("train")
     assert len(val) == 1 and len(fit) == 3  # 20 % of 4 non-test episodes, at least one
-    assert D.split_episodes(tiny_dataset, 0.2, 0) == (fit, val)  # fixed by split_seed
+    assert datasets.split_episodes(tiny_dataset, 0.2, 0) == (fit, val)  # fixed by split_seed
 
 
 def test_batch_plan_is_a_function_of_seed_and_epoch():
-    a, b = D.epoch_order(50, 1, 0), D.epoch_order(50, 1, 0)
+    a, b = datasets.epoch_order(50, 1, 0), datasets.epoch_order(50, 1, 0)
     assert torch.equal(a, b) and sorted(a.tolist()) == list(range(50))
-    assert not torch.equal(a, D.epoch_order(50, 2, 0))
-    assert not torch.equal(a, D.epoch_order(50, 1, 1))
+    assert not torch.equal(a, datasets.epoch_order(50, 2, 0))
+    assert not torch.equal(a, datasets.epoch_order(50, 1, 1))
     batch = torch.arange(7)
-    shards = [D.shard(batch, r, 2) for r in range(2)]
+    shards = [datasets.shard(batch, r, 2) for r in range(2)]
     assert torch.equal(torch.cat(shards), batch) and [len(s) for s in shards] == [4, 3]
 
 
@@ -124,8 +129,8 @@ def test_salmaps_reader_reads_the_documented_format(tiny_dataset, tmp_path_facto
     assert sal.hash == FIXTURE_HASH and sal.config["sigma_fraction"] == pytest.approx(20 / 227)
     ep = sal.load(0, frame_shape=(96, 96), length=150)
     assert ep.maps.dtype == np.float16 and ep.maps.shape == (150, 96, 96)
-    fit, _ = D.split_episodes(reader)
-    data = D.load_saliency(reader, sal, fit[:1], 48, include_aug=True)
+    fit, _ = datasets.split_episodes(reader)
+    data = datasets.load_saliency(reader, sal, fit[:1], 48, include_aug=True)
     fit_ep = sal.load(fit[0])
     assert data["frames"].dtype == torch.uint8 and data["frames"].shape[1:] == (96, 96, 3)
     assert data["targets"].shape == (int(fit_ep.valid.sum()) + len(fit_ep.aug_maps), 48, 48)

@@ -24,7 +24,7 @@ C = TypeVar("C", bound="StageConfig")
 @dataclasses.dataclass(frozen=True)
 class StageConfig:
     """A stage's settings. Each field's bounds are its metadata's (``choices``, ``positive``,
-    ``range``: see :mod:`gazedrive.cli.options`), checked on construction by
+    ``range``: see :mod:`gazedrive.cli.config_options`), checked on construction by
     :func:`check_fields`, so a config built in Python is held to the same bounds as the
     command line's; a subclass's own ``__post_init__`` adds the rules across fields."""
 
@@ -166,7 +166,7 @@ def _hashable(value: Any) -> bool:
 def option_flag(f: dataclasses.Field) -> str:
     """The command-line option of a config field: its metadata's ``flag``, else
     ``--kebab-name`` (``--no-kebab-name`` for a flag that is on by default). The one naming
-    rule: :mod:`gazedrive.cli.options` builds the parser with it, messages name options by it."""
+    rule: :mod:`gazedrive.cli.config_options` builds the parser with it, messages name options by it."""
     flag = f.metadata.get("flag")
     if flag is not None:
         return str(flag)

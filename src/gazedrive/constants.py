@@ -41,7 +41,7 @@ SALMAP_KEYS = (
     "aug_corner",
 )
 
-# Cameras a dataset can be recorded through (meta/info.json "camera"; gazedrive.sim.view).
+# Cameras a dataset can be recorded through (meta/info.json "camera"; gazedrive.sim.cameras).
 CAMERAS = ("top", "hood")
 # Hood frame sides (px) a camera may render: below 16 the road is a few pixels, above 1024
 # a frame costs more than the simulator step it shows.

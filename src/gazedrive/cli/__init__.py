@@ -48,7 +48,7 @@ def verb_modules() -> list[str]:
     names = [
         m.name
         for m in pkgutil.iter_modules(__path__)
-        if m.name not in ("common", "options", "__main__")
+        if m.name not in ("arguments", "config_options", "__main__")
     ]
     return sorted(names, key=lambda n: (VERB_ORDER.index(n) if n in VERB_ORDER else 99, n))
 

@@ -9,8 +9,8 @@ from typing import Any
 
 import numpy as np
 
-from gazedrive import constants as K
-from gazedrive.cli.common import verb_parser
+from gazedrive import constants
+from gazedrive.cli.arguments import verb_parser
 from gazedrive.data.episode_index import build_index, episode_data_files
 from gazedrive.data.folders import episode_files, episode_index, episode_name
 from gazedrive.data.reader import DatasetReader
@@ -99,7 +99,7 @@ def check_episodes(reader: DatasetReader, problems: Problems) -> dict[int, int]:
         meta = problems.attempt(lambda i=index: reader.load_meta(i))
         frames = problems.attempt(lambda i=index: reader.load_frames(i))
         problems.attempt(lambda i=index: reader.load_track(i))
-        frames_file = reader.root / K.FRAMES_DIR / f"{episode_name(index)}.npz"
+        frames_file = reader.root / constants.FRAMES_DIR / f"{episode_name(index)}.npz"
         if table is None:
             continue
         n = len(table)
@@ -121,13 +121,14 @@ def check_index(reader: DatasetReader, lengths: dict[int, int], problems: Proble
         return
     path = reader.index_path
     listed = {
-        int(i): int(n) for i, n in zip(stored[K.EPISODE_INDEX], stored["length"], strict=True)
+        int(i): int(n)
+        for i, n in zip(stored[constants.EPISODE_INDEX], stored["length"], strict=True)
     }
     try:
         expected = build_index(reader.root)
     except GazedriveError:
         return  # a damaged episode file, already reported
-    present = {int(i) for i in expected[K.EPISODE_INDEX]}
+    present = {int(i) for i in expected[constants.EPISODE_INDEX]}
     stale = sorted(set(listed) ^ present)
     if stale:
         shown = ", ".join(str(i) for i in stale[:10]) + (" ..." if len(stale) > 10 else "")
@@ -146,7 +147,7 @@ def check_index(reader: DatasetReader, lengths: dict[int, int], problems: Proble
 def check_gaze(root: Path, lengths: dict[int, int], problems: Problems) -> None:
     from gazedrive.gaze.stream import read_stream_file
 
-    folder = root / K.GAZE_DIR
+    folder = root / constants.GAZE_DIR
     files = episode_files(folder, ".parquet")
     if not files:
         problems.add(f"{folder}: no gaze streams (run `gazedrive gaze synth` or an import)")
@@ -160,7 +161,7 @@ def check_gaze(root: Path, lengths: dict[int, int], problems: Problems) -> None:
 
 
 def check_sync(root: Path, lengths: dict[int, int], problems: Problems) -> None:
-    base = root / K.SYNC_DIR
+    base = root / constants.SYNC_DIR
     folders = sorted(p for p in base.glob("*") if p.is_dir())
     if not folders:
         problems.add(f"{base}: no sync output (run `gazedrive sync`)")
@@ -195,7 +196,7 @@ def _check_sync_file(path: Path, lengths: dict[int, int]) -> None:
 def check_salmaps(reader: DatasetReader, lengths: dict[int, int], problems: Problems) -> None:
     from gazedrive.data.salmaps import SalmapsReader
 
-    base = reader.root / K.SALMAPS_DIR
+    base = reader.root / constants.SALMAPS_DIR
     folders = sorted(p for p in base.glob("*") if p.is_dir())
     if not folders:
         problems.add(f"{base}: no saliency maps (run `gazedrive salmaps`)")

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import argparse
 
-from gazedrive.cli.common import (
+from gazedrive.cli.arguments import (
     add_no_progress,
     add_ray,
     add_resume_overwrite,
     positive_int,
     verb_parser,
 )
-from gazedrive.cli.options import add_config_options, config_from_args
+from gazedrive.cli.config_options import add_config_options, config_from_args
 from gazedrive.machine import usable_cores
 from gazedrive.sim.collect import CollectConfig, collect
 

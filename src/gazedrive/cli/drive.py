@@ -6,8 +6,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from gazedrive import constants as K
-from gazedrive.cli.common import positive_int, whole_in
+from gazedrive import constants
+from gazedrive.cli.arguments import positive_int, whole_in
 
 EPILOG = """\
 examples:
@@ -172,9 +172,9 @@ def run_human(args: argparse.Namespace) -> int:
     camera = args.camera or "hood"
     size = 96 if args.frame_size is None else args.frame_size
     scale = default_scale(size) if args.scale is None else args.scale
-    if not K.MIN_FRAME_SIZE <= size <= K.MAX_FRAME_SIZE:
+    if not constants.MIN_FRAME_SIZE <= size <= constants.MAX_FRAME_SIZE:
         raise GazedriveError(
-            f"--frame-size must be between {K.MIN_FRAME_SIZE} and {K.MAX_FRAME_SIZE}, got {size}"
+            f"--frame-size must be between {constants.MIN_FRAME_SIZE} and {constants.MAX_FRAME_SIZE}, got {size}"
         )
     if camera == "top" and size != 96:
         raise GazedriveError("the top-down camera renders 96×96 only; use --camera hood")

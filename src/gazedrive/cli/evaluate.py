@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from gazedrive.cli.common import add_ray, verb_parser
-from gazedrive.cli.options import add_config_options, config_from_args, given_options
+from gazedrive.cli.arguments import add_ray, verb_parser
+from gazedrive.cli.config_options import add_config_options, config_from_args, given_options
 from gazedrive.errors import GazedriveError
 
 EPILOG = """\

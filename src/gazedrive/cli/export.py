@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from gazedrive.cli.common import whole_in
+from gazedrive.cli.arguments import whole_in
 
 # The opsets the pipeline exports with (torch's TorchScript exporter): below 11 the resize to
 # 96×96 (bilinear, dynamic size) has no ONNX form; 21 is the newest checked here.

@@ -6,11 +6,10 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
-from gazedrive.cli.common import whole_in
-from gazedrive.cli.gaze_args import episode_map as parse_map
-from gazedrive.cli.gaze_args import int_list, pair, rect
+from gazedrive.cli.arguments import episode_map as parse_map
+from gazedrive.cli.arguments import int_list, pair, rect, whole_in
+from gazedrive.cli.config_options import add_config_options, config_from_args
 from gazedrive.cli.gaze_screen import add_import_eyelink, add_import_prolab
-from gazedrive.cli.options import add_config_options, config_from_args
 from gazedrive.errors import GazedriveError
 
 # SynthGazeConfig's fields that stay at their sourced values (gazedrive.gaze.synth.episodes);

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from gazedrive.cli.gaze_args import episode_map as parse_map
-from gazedrive.cli.gaze_args import pair, rect
+from gazedrive.cli.arguments import episode_map as parse_map
+from gazedrive.cli.arguments import pair, rect
 from gazedrive.errors import GazedriveError
 
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from gazedrive import constants as K
-from gazedrive.cli.common import verb_parser
+from gazedrive import constants
+from gazedrive.cli.arguments import verb_parser
 from gazedrive.data.folders import episode_name
 from gazedrive.data.reader import DatasetReader
 from gazedrive.errors import GazedriveError
@@ -38,10 +38,10 @@ def damage_seen(reader: DatasetReader) -> list[str]:
     root = reader.root
     for episode in reader.episode_indices():
         name = episode_name(episode)
-        for sub, suffix in ((K.DATA_DIR, ".parquet"), (K.FRAMES_DIR, ".npz")):
+        for sub, suffix in ((constants.DATA_DIR, ".parquet"), (constants.FRAMES_DIR, ".npz")):
             path = root / sub / f"{name}{suffix}"
             problems += _missing_or_empty(path, required=True)
-    for path in sorted((root / K.GAZE_DIR).glob("ep_*.parquet")):
+    for path in sorted((root / constants.GAZE_DIR).glob("ep_*.parquet")):
         problems += _missing_or_empty(path, required=False)
     return problems
 
@@ -66,8 +66,8 @@ def run(args: argparse.Namespace) -> int:
         print("episodes     0")
         return _report(problems, reader.root)
     print(
-        f"episodes     {len(eps)}  (train {int((eps['split'] == K.SPLIT_TRAIN).sum())}, "
-        f"test {int((eps['split'] == K.SPLIT_TEST).sum())})"
+        f"episodes     {len(eps)}  (train {int((eps['split'] == constants.SPLIT_TRAIN).sum())}, "
+        f"test {int((eps['split'] == constants.SPLIT_TEST).sum())})"
     )
     print(f"frames       {int(eps['length'].sum())}  (mean {eps['length'].mean():.0f} per episode)")
     print(
@@ -75,8 +75,8 @@ def run(args: argparse.Namespace) -> int:
         f"max {eps['return'].max():.1f})"
     )
     print(f"laps         {int(eps['lap_finished'].sum())} of {len(eps)} finished")
-    gaze = sorted((reader.root / K.GAZE_DIR).glob("ep_*.parquet"))
-    salmaps = sorted(p.name for p in (reader.root / K.SALMAPS_DIR).glob("*") if p.is_dir())
+    gaze = sorted((reader.root / constants.GAZE_DIR).glob("ep_*.parquet"))
+    salmaps = sorted(p.name for p in (reader.root / constants.SALMAPS_DIR).glob("*") if p.is_dir())
     print(f"gaze         {len(gaze)} episode streams")
     print(f"salmaps      {', '.join(salmaps) if salmaps else 'none'}")
     return _report(problems, reader.root)

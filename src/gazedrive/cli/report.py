@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from gazedrive.cli.common import verb_parser
+from gazedrive.cli.arguments import verb_parser
 
 
 def register(sub: argparse._SubParsersAction) -> None:

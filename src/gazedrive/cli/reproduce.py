@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from gazedrive.cli.common import add_ray, positive_int
+from gazedrive.cli.arguments import add_ray, positive_int
 
 EPILOG = """\
 stages: collect → gaze synth → sync → salmaps → per seed: train roadsal, model1 (Net2),

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from gazedrive.cli.common import add_no_progress, verb_parser
-from gazedrive.cli.options import add_config_options, config_from_args
+from gazedrive.cli.arguments import add_no_progress, verb_parser
+from gazedrive.cli.config_options import add_config_options, config_from_args
 
 EPILOG = """\
 examples:

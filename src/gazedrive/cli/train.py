@@ -10,8 +10,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from gazedrive.cli.common import add_no_progress, add_resume_overwrite, verb_parser
-from gazedrive.cli.options import add_config_options, exposed_fields, given_options
+from gazedrive.cli.arguments import add_no_progress, add_resume_overwrite, verb_parser
+from gazedrive.cli.config_options import add_config_options, exposed_fields, given_options
 
 EPILOG = """\
 examples:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from gazedrive.cli.common import positive_int, verb_parser, whole_in
+from gazedrive.cli.arguments import positive_int, verb_parser, whole_in
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from gazedrive import constants as K
+from gazedrive import constants
 from gazedrive.errors import GazedriveError
 
 # Valid range of each label column (CarRacing's action space) and how far a stored value may
@@ -22,10 +22,10 @@ def check_table(path: Path, table: pa.Table) -> None:
     or non-numeric label/time columns, NaN or infinite values, actions outside their ranges
     (beyond ACTION_TOLERANCE), decreasing timestamps."""
     names = table.column_names
-    missing = [c for c in (K.TIMESTAMP, *K.ACTION_COLUMNS) if c not in names]
+    missing = [c for c in (constants.TIMESTAMP, *constants.ACTION_COLUMNS) if c not in names]
     if missing:
         raise GazedriveError(f"{path}: missing column(s) {', '.join(missing)}")
-    for name in (K.TIMESTAMP, *K.ACTION_COLUMNS):
+    for name in (constants.TIMESTAMP, *constants.ACTION_COLUMNS):
         if names.count(name) > 1:
             raise GazedriveError(f"{path}: column {name!r} appears more than once")
         column = table.column(name)
@@ -41,7 +41,7 @@ def check_table(path: Path, table: pa.Table) -> None:
             raise GazedriveError(
                 f"{path}: column {name!r} row {row} is {values[row]}; expected a finite number"
             )
-        if name == K.TIMESTAMP:
+        if name == constants.TIMESTAMP:
             steps = np.diff(values)
             if (steps < 0).any():
                 row = int(np.argmax(steps < 0)) + 1

@@ -24,7 +24,7 @@ import torch
 import torch.nn.functional as F
 from tqdm import tqdm
 
-from gazedrive import constants as K
+from gazedrive import constants
 from gazedrive.data.folders import episode_name
 from gazedrive.data.frames import model_frames
 from gazedrive.data.reader import DatasetReader
@@ -38,7 +38,7 @@ def split_episodes(
     reader: DatasetReader, val_fraction: float = 0.2, split_seed: int = 0
 ) -> tuple[list[int], list[int]]:
     """(fit, validation) episode indices from the non-test episodes; never the test split."""
-    candidates = sorted(reader.episode_indices(K.SPLIT_TRAIN))
+    candidates = sorted(reader.episode_indices(constants.SPLIT_TRAIN))
     if len(candidates) < 2:
         raise GazedriveError(
             f"{reader.root}: training needs at least 2 non-test episodes (one to fit, one to "
@@ -61,13 +61,13 @@ def load_driving(
     frames, actions, speeds, ids = [], [], [], []
     for i in tqdm(episodes, desc="loading episodes", disable=not progress, leave=False):
         ep = reader.load_episode(i)
-        if K.SPEED not in ep.table.columns:
+        if constants.SPEED not in ep.table.columns:
             raise GazedriveError(
-                f"{reader.root / K.DATA_DIR / episode_name(i)}.parquet: missing column {K.SPEED!r}"
+                f"{reader.root / constants.DATA_DIR / episode_name(i)}.parquet: missing column {constants.SPEED!r}"
             )
         frames.append(model_frames(ep.frames, rows))
         actions.append(ep.actions)
-        speeds.append(ep.table[K.SPEED].to_numpy(np.float32))
+        speeds.append(ep.table[constants.SPEED].to_numpy(np.float32))
         ids.append(np.full(len(ep.frames), i, np.int32))
     return {
         "frames": torch.cat(frames),

@@ -8,9 +8,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from gazedrive import constants as K
+from gazedrive import constants
 
-INDEX_COLUMNS = (K.EPISODE_INDEX, "seed", "length", "return", "lap_finished", "split")
+INDEX_COLUMNS = (constants.EPISODE_INDEX, "seed", "length", "return", "lap_finished", "split")
 
 
 def split_for_episode(index: int) -> str:
@@ -18,7 +18,7 @@ def split_for_episode(index: int) -> str:
 
     Splitting by frame would leak near-identical neighbouring frames into the test set.
     """
-    return K.SPLIT_TEST if index % 5 == 4 else K.SPLIT_TRAIN
+    return constants.SPLIT_TEST if index % 5 == 4 else constants.SPLIT_TRAIN
 
 
 @dataclass
@@ -32,8 +32,8 @@ class Episode:
 
     @property
     def actions(self) -> np.ndarray:
-        return self.table[list(K.ACTION_COLUMNS)].to_numpy(np.float32)
+        return self.table[list(constants.ACTION_COLUMNS)].to_numpy(np.float32)
 
     @property
     def timestamps(self) -> np.ndarray:
-        return self.table[K.TIMESTAMP].to_numpy(np.float64)
+        return self.table[constants.TIMESTAMP].to_numpy(np.float64)

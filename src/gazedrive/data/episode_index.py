@@ -10,7 +10,7 @@ from typing import Any
 import pandas as pd
 import pyarrow.parquet as pq
 
-from gazedrive import constants as K
+from gazedrive import constants
 from gazedrive.data.episode import INDEX_COLUMNS, split_for_episode
 from gazedrive.data.folders import episode_files, episode_name
 from gazedrive.data.read_errors import PARQUET_ERRORS, reason
@@ -19,7 +19,7 @@ from gazedrive.errors import GazedriveError
 
 def episode_data_files(root: str | Path) -> list[Path]:
     """The data files of a dataset's episodes (``.tmp-*`` leftovers are absent), sorted."""
-    return episode_files(Path(root) / K.DATA_DIR, ".parquet")
+    return episode_files(Path(root) / constants.DATA_DIR, ".parquet")
 
 
 def build_index(root: str | Path) -> pd.DataFrame:
@@ -28,9 +28,11 @@ def build_index(root: str | Path) -> pd.DataFrame:
     rows = []
     for path in episode_data_files(root):
         meta = read_episode_meta(path)
-        if not (root / K.FRAMES_DIR / f"{episode_name(meta[K.EPISODE_INDEX])}.npz").exists():
+        if not (
+            root / constants.FRAMES_DIR / f"{episode_name(meta[constants.EPISODE_INDEX])}.npz"
+        ).exists():
             continue
-        meta.setdefault("split", split_for_episode(meta[K.EPISODE_INDEX]))
+        meta.setdefault("split", split_for_episode(meta[constants.EPISODE_INDEX]))
         # The index is a flat table: nested metadata (markers, params) stays in the episode file.
         rows.append({k: v for k, v in meta.items() if isinstance(v, (int, float, str, bool))})
     columns = list(INDEX_COLUMNS)
@@ -44,7 +46,7 @@ def read_episode_meta(data_file: Path) -> dict[str, Any]:
     data_file = Path(data_file)
     try:
         schema = pq.read_schema(data_file)
-        raw = (schema.metadata or {}).get(K.PARQUET_META_KEY)
+        raw = (schema.metadata or {}).get(constants.PARQUET_META_KEY)
         if raw is None:
             raise GazedriveError(
                 f"{data_file}: not a gazedrive episode file (no 'gazedrive' schema metadata)"
@@ -60,14 +62,14 @@ def read_episode_meta(data_file: Path) -> dict[str, Any]:
             f"{data_file}: schema metadata 'gazedrive' must be a JSON object, "
             f"got {type(meta).__name__}"
         )
-    index = meta.get(K.EPISODE_INDEX)
+    index = meta.get(constants.EPISODE_INDEX)
     if isinstance(index, bool) or not isinstance(index, int) or index < 0:
         raise GazedriveError(
-            f"{data_file}: metadata {K.EPISODE_INDEX!r} is {index!r}; expected a whole number ≥ 0"
+            f"{data_file}: metadata {constants.EPISODE_INDEX!r} is {index!r}; expected a whole number ≥ 0"
         )
     if data_file.stem.startswith("ep_") and data_file.stem != episode_name(index):
         raise GazedriveError(
-            f"{data_file}: metadata {K.EPISODE_INDEX!r} is {index}; expected the file's own "
+            f"{data_file}: metadata {constants.EPISODE_INDEX!r} is {index}; expected the file's own "
             f"episode ({data_file.stem})"
         )
     return meta

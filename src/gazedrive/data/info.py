@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from gazedrive import constants as K
+from gazedrive import constants
 from gazedrive.errors import GazedriveError
 from gazedrive.io import read_json, write_json
 
@@ -42,9 +42,9 @@ def check_frame_shape(value: Any, where: str) -> tuple[int, int, int]:
 
 
 def _check_version(value: Any, where: str) -> None:
-    if not _whole(value) or value != K.FORMAT_VERSION:
+    if not _whole(value) or value != constants.FORMAT_VERSION:
         raise GazedriveError(
-            f"{where}: format_version is {str(value)[:40]}, this gazedrive reads {K.FORMAT_VERSION}"
+            f"{where}: format_version is {str(value)[:40]}, this gazedrive reads {constants.FORMAT_VERSION}"
         )
 
 
@@ -59,7 +59,7 @@ class DatasetInfo:
     camera_params: dict[str, Any]  # everything needed to rebuild the projection
     hud_rows: int  # bottom rows that show the action; masked in every learning input
     extra: dict[str, Any] = field(default_factory=dict)
-    format_version: int = K.FORMAT_VERSION
+    format_version: int = constants.FORMAT_VERSION
     source: str = field(default="DatasetInfo", compare=False, repr=False)  # named in errors
 
     def __post_init__(self) -> None:
@@ -97,8 +97,8 @@ class DatasetInfo:
             fail("fps", fps, "a number > 0")
         shape = check_frame_shape(self.frame_shape, where)
         object.__setattr__(self, "frame_shape", shape)
-        if self.camera not in K.CAMERAS:
-            fail("camera", self.camera, " or ".join(repr(c) for c in K.CAMERAS))
+        if self.camera not in constants.CAMERAS:
+            fail("camera", self.camera, " or ".join(repr(c) for c in constants.CAMERAS))
         params = self.camera_params
         if not isinstance(params, dict) or params.get("kind") != self.camera:
             fail("camera_params", params, f"an object with 'kind': {self.camera!r}")
@@ -121,7 +121,7 @@ class DatasetInfo:
     @classmethod
     def read(cls, root: str | Path) -> DatasetInfo:
         """``<root>/meta/info.json``, checked."""
-        path = Path(root) / K.META_DIR / K.INFO_FILE
+        path = Path(root) / constants.META_DIR / constants.INFO_FILE
         if not path.is_file():
             raise GazedriveError(f"{root}: not a gazedrive dataset (missing {path})")
         return cls.from_dict(read_json(path, "the dataset description (info.json)"), str(path))
@@ -141,6 +141,6 @@ class DatasetInfo:
 
 def write_info(root: str | Path, info: DatasetInfo) -> Path:
     """The one writer of ``<root>/meta/info.json`` (atomic)."""
-    path = Path(root) / K.META_DIR / K.INFO_FILE
+    path = Path(root) / constants.META_DIR / constants.INFO_FILE
     write_json(path, info.to_dict())
     return path

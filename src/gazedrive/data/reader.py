@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 
-from gazedrive import constants as K
+from gazedrive import constants
 from gazedrive.data.checks import check_frames, check_table, check_track
 from gazedrive.data.episode import INDEX_COLUMNS, Episode
 from gazedrive.data.episode_index import build_index, read_episode_meta
@@ -45,7 +45,7 @@ class DatasetReader:
 
     @property
     def index_path(self) -> Path:
-        return self.root / K.META_DIR / K.EPISODES_FILE
+        return self.root / constants.META_DIR / constants.EPISODES_FILE
 
     def read_index(self) -> pd.DataFrame:
         """meta/episodes.parquet as stored, checked; GazedriveError if missing or damaged."""
@@ -61,17 +61,17 @@ class DatasetReader:
             raise GazedriveError(f"{path}: episode index lacks column(s) {', '.join(missing)}")
         if not len(df):
             return df  # an empty index has no column types to check
-        indices = df[K.EPISODE_INDEX]
+        indices = df[constants.EPISODE_INDEX]
         if not pd.api.types.is_integer_dtype(indices) or (indices < 0).any():
             raise GazedriveError(
-                f"{path}: column {K.EPISODE_INDEX!r} is {indices.dtype}; expected whole numbers ≥ 0"
+                f"{path}: column {constants.EPISODE_INDEX!r} is {indices.dtype}; expected whole numbers ≥ 0"
             )
         lengths = df["length"]
         if not pd.api.types.is_integer_dtype(lengths) or (lengths < 0).any():
             raise GazedriveError(
                 f"{path}: column 'length' is {lengths.dtype}; expected whole numbers ≥ 0"
             )
-        if not df["split"].isin([K.SPLIT_TRAIN, K.SPLIT_TEST]).all():
+        if not df["split"].isin([constants.SPLIT_TRAIN, constants.SPLIT_TEST]).all():
             raise GazedriveError(f"{path}: column 'split' must be 'train' or 'test'")
         return df
 
@@ -91,7 +91,7 @@ class DatasetReader:
         eps = self.episodes
         if split is not None:
             eps = eps[eps["split"] == split]
-        return [int(i) for i in eps[K.EPISODE_INDEX]]
+        return [int(i) for i in eps[constants.EPISODE_INDEX]]
 
     def _path(self, sub: str, index: int, suffix: str) -> Path:
         path = self.root / sub / f"{episode_name(index)}{suffix}"
@@ -100,7 +100,7 @@ class DatasetReader:
         return path
 
     def load_table(self, index: int) -> pd.DataFrame:
-        path = self._path(K.DATA_DIR, index, ".parquet")
+        path = self._path(constants.DATA_DIR, index, ".parquet")
         try:
             table = pq.read_table(path)
             _ = table.column_names  # decodes every name: a damaged one fails here
@@ -113,10 +113,10 @@ class DatasetReader:
             raise GazedriveError(f"{path}: corrupt episode data file ({reason(exc)})") from exc
 
     def load_meta(self, index: int) -> dict[str, Any]:
-        return read_episode_meta(self._path(K.DATA_DIR, index, ".parquet"))
+        return read_episode_meta(self._path(constants.DATA_DIR, index, ".parquet"))
 
     def _load_npz(self, index: int, key: str) -> np.ndarray:
-        path = self._path(K.FRAMES_DIR, index, ".npz")
+        path = self._path(constants.FRAMES_DIR, index, ".npz")
         try:
             with np.load(path, allow_pickle=False) as npz:
                 if not isinstance(npz, np.lib.npyio.NpzFile):
@@ -146,7 +146,7 @@ class DatasetReader:
         frames = self.load_frames(index)
         if len(frames) != len(table):
             raise GazedriveError(
-                f"{self.root / K.FRAMES_DIR / episode_name(index)}.npz: {len(frames)} frames "
+                f"{self.root / constants.FRAMES_DIR / episode_name(index)}.npz: {len(frames)} frames "
                 f"but the data file has {len(table)} rows"
             )
         return Episode(frames, table, self.load_track(index), meta)

@@ -14,13 +14,13 @@ from typing import Any
 
 import numpy as np
 
-from gazedrive import constants as K
+from gazedrive import constants
 from gazedrive.data.folders import CONFIG_FILE, episode_indices_in, episode_name, pick_config_folder
 from gazedrive.data.read_errors import NPZ_ERRORS, reason
 from gazedrive.errors import GazedriveError
 from gazedrive.io import read_json
 
-SALMAP_KEYS = K.SALMAP_KEYS
+SALMAP_KEYS = constants.SALMAP_KEYS
 
 
 @dataclass
@@ -38,7 +38,10 @@ class SalmapEpisode:
 def resolve_salmaps_folder(root: Path, config_hash: str | None) -> Path:
     """``<root>/salmaps/<hash>/`` by hash or unique prefix, else the newest complete one."""
     return pick_config_folder(
-        Path(root) / K.SALMAPS_DIR, config_hash, "saliency maps", f"`gazedrive salmaps` on {root}"
+        Path(root) / constants.SALMAPS_DIR,
+        config_hash,
+        "saliency maps",
+        f"`gazedrive salmaps` on {root}",
     )
 
 

@@ -16,7 +16,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from gazedrive import constants as K
+from gazedrive import constants
 from gazedrive.data.episode import Episode
 from gazedrive.data.episode_index import build_index
 from gazedrive.data.folders import episode_name
@@ -31,7 +31,7 @@ class DatasetWriter:
         if not isinstance(info, DatasetInfo):
             raise TypeError(f"info must be a DatasetInfo, got {type(info).__name__}")
         self.root = Path(root)
-        for sub in (K.META_DIR, K.DATA_DIR, K.FRAMES_DIR):
+        for sub in (constants.META_DIR, constants.DATA_DIR, constants.FRAMES_DIR):
             (self.root / sub).mkdir(parents=True, exist_ok=True)
         remove_stale_temporaries(self.root)
         self.info = info
@@ -53,13 +53,13 @@ def write_episode(root: str | Path, index: int, episode: Episode) -> None:
         raise ValueError(f"{name}: {episode.frames.shape[0]} frames but {n} table rows")
     if episode.frames.dtype != np.uint8 or episode.frames.ndim != 4:
         raise ValueError(f"{name}: frames must be uint8 (T, H, W, 3), got {episode.frames.dtype}")
-    with atomic_path(root / K.FRAMES_DIR / f"{name}.npz") as tmp:
+    with atomic_path(root / constants.FRAMES_DIR / f"{name}.npz") as tmp:
         # np.savez_compressed appends .npz to names without it; the temp name already has it.
         np.savez_compressed(tmp, frames=episode.frames, track=episode.track.astype(np.float64))
-    meta = {K.EPISODE_INDEX: index, "length": n, **episode.meta}
+    meta = {constants.EPISODE_INDEX: index, "length": n, **episode.meta}
     table = pa.Table.from_pandas(episode.table, preserve_index=False)
-    table = table.replace_schema_metadata({K.PARQUET_META_KEY: json.dumps(meta)})
-    with atomic_path(root / K.DATA_DIR / f"{name}.parquet") as tmp:
+    table = table.replace_schema_metadata({constants.PARQUET_META_KEY: json.dumps(meta)})
+    with atomic_path(root / constants.DATA_DIR / f"{name}.parquet") as tmp:
         pq.write_table(table, tmp)
 
 
@@ -67,6 +67,6 @@ def rebuild_index(root: str | Path) -> pd.DataFrame:
     """Recreate meta/episodes.parquet from the metadata of every complete episode."""
     root = Path(root)
     df = build_index(root)
-    with atomic_path(root / K.META_DIR / K.EPISODES_FILE) as tmp:
+    with atomic_path(root / constants.META_DIR / constants.EPISODES_FILE) as tmp:
         df.to_parquet(tmp, index=False)
     return df

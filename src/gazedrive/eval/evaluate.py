@@ -25,7 +25,7 @@ from gazedrive.data.reader import DatasetReader
 from gazedrive.data.reproduction import require_reproduction
 from gazedrive.data.salmaps import SalmapsReader
 from gazedrive.errors import GazedriveError
-from gazedrive.eval import saliency_eval as S
+from gazedrive.eval import saliency_eval
 from gazedrive.eval.closed_loop import held_out_seeds
 from gazedrive.eval.offline import ACTIONS, evaluate_run
 from gazedrive.eval.stats import bootstrap_ci, paired_difference
@@ -141,12 +141,14 @@ def saliency(
     train: list[int],
     config: EvaluateConfig,
 ) -> tuple[dict, dict]:
-    frames, maps, fix = S.ground_truth(reader, salmaps, test)
+    frames, maps, fix = saliency_eval.ground_truth(reader, salmaps, test)
     keep = slice(None, None, config.saliency_stride)
     frames, maps, fix = frames[keep], maps[keep], fix[keep]
     hud = reader.dataset_info.hud_rows
     results = {"frames": len(maps), "models": {}, "baselines": {}}
-    results["baselines"] = S.baseline_scores(maps, fix, S.mean_training_map(salmaps, train))
+    results["baselines"] = saliency_eval.baseline_scores(
+        maps, fix, saliency_eval.mean_training_map(salmaps, train)
+    )
     pick = np.linspace(0, len(frames) - 1, config.samples).round().astype(int)
     samples = {"frames": frames[pick], "gaze_maps": maps[pick], "fixations": fix[pick]}
     for name, folder in ATTENTION.items():
@@ -154,8 +156,8 @@ def saliency(
         for seed, r in sorted(runs.items()):
             if folder not in r:
                 continue
-            pred = S.attention_maps(r[folder], frames, hud)
-            row = {"seed": seed, **S.score_maps(pred, maps, fix)}
+            pred = saliency_eval.attention_maps(r[folder], frames, hud)
+            row = {"seed": seed, **saliency_eval.score_maps(pred, maps, fix)}
             row["kept_fraction"] = float((pred > 0.5).mean())
             per_seed.append(row)
             if name.lower() not in samples:

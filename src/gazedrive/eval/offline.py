@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from gazedrive import constants as K
+from gazedrive import constants
 from gazedrive.data.frames import history_index
 from gazedrive.data.reader import DatasetReader
 from gazedrive.eval.perfect_gaze import episode_maps
@@ -39,7 +39,7 @@ def predict_episodes(
         raise ValueError("this driver takes the true gaze maps: pass maps_of=")
     for index in episodes:
         episode = reader.load_episode(index)
-        speed = episode.table[K.SPEED].to_numpy(np.float32)
+        speed = episode.table[constants.SPEED].to_numpy(np.float32)
         maps = maps_of(index) if pipeline.takes_gaze else None
         rows = history_index(np.zeros(len(episode.frames)), k, stride) if k > 1 else None
         for start in range(0, len(episode.frames), batch_size):

@@ -24,7 +24,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from gazedrive import constants as K
+from gazedrive import constants
 from gazedrive.config import ResumeRule, check_resume
 from gazedrive.data.folders import episode_name
 from gazedrive.data.read_errors import PARQUET_JSON_ERRORS, reason
@@ -39,7 +39,7 @@ SOURCES = ("synthetic", "ogama-text", "ogama-db", "tobii", "tobii-prolab", "eyel
 MAX_TIME_S = 1e11
 MAX_PIXELS = 1e6
 MAX_RATE_HZ = 1e5
-META_NAME = K.PARQUET_META_KEY.decode()  # the schema metadata key, for messages
+META_NAME = constants.PARQUET_META_KEY.decode()  # the schema metadata key, for messages
 
 
 @dataclass
@@ -123,7 +123,7 @@ class GazeStream:
 
 
 def stream_path(root: str | Path, episode: int) -> Path:
-    return Path(root) / K.GAZE_DIR / f"{episode_name(episode)}.parquet"
+    return Path(root) / constants.GAZE_DIR / f"{episode_name(episode)}.parquet"
 
 
 def write_stream(root: str | Path, episode: int, stream: GazeStream) -> Path:
@@ -138,7 +138,9 @@ def write_stream(root: str | Path, episode: int, stream: GazeStream) -> Path:
             VALID_COL: pa.array(stream.valid, pa.bool_()),
         }
     )
-    table = table.replace_schema_metadata({K.PARQUET_META_KEY: json.dumps(stream.metadata())})
+    table = table.replace_schema_metadata(
+        {constants.PARQUET_META_KEY: json.dumps(stream.metadata())}
+    )
     with atomic_path(path) as tmp:
         pq.write_table(table, tmp)
     return path
@@ -155,7 +157,7 @@ def read_stream_file(path: str | Path) -> GazeStream:
     try:
         table = pq.read_table(path)
         names = table.column_names  # decodes every name: a damaged one is refused here
-        raw = (table.schema.metadata or {}).get(K.PARQUET_META_KEY)
+        raw = (table.schema.metadata or {}).get(constants.PARQUET_META_KEY)
         if raw is None:
             raise GazedriveError(
                 f"{path}: not a readable gazedrive gaze stream (no {META_NAME!r} metadata)"
@@ -231,7 +233,7 @@ def _markers(value: Any, path: Path) -> dict[str, float]:
 
 def stream_episodes(root: str | Path) -> list[int]:
     """Episode indices that have a gaze stream, sorted."""
-    return sorted(int(p.stem[3:]) for p in (Path(root) / K.GAZE_DIR).glob("ep_*.parquet"))
+    return sorted(int(p.stem[3:]) for p in (Path(root) / constants.GAZE_DIR).glob("ep_*.parquet"))
 
 
 def refuse_existing(root: str | Path, episodes: list[int], overwrite: bool) -> None:
@@ -241,7 +243,7 @@ def refuse_existing(root: str | Path, episodes: list[int], overwrite: bool) -> N
     taken = [i for i in episodes if stream_path(root, i).exists()]
     if taken:
         raise GazedriveError(
-            f"{Path(root) / K.GAZE_DIR}: gaze streams already exist for episode(s) "
+            f"{Path(root) / constants.GAZE_DIR}: gaze streams already exist for episode(s) "
             f"{', '.join(map(str, taken))}; pass --overwrite to replace them"
         )
 
@@ -250,7 +252,7 @@ def refuse_mixed_sources(root: str | Path, episodes: list[int], config: Any) -> 
     """Stop before writing if ``gaze/config.json`` would describe only some streams: other
     episodes hold streams of another source or settings than ``config`` (a StageConfig),
     and the file keeps one config for all (the perfect-gaze bound rebuilds gaze from it)."""
-    path = Path(root) / K.GAZE_DIR / "config.json"
+    path = Path(root) / constants.GAZE_DIR / "config.json"
     others = [i for i in stream_episodes(root) if i not in set(episodes)]
     if not others or not path.is_file():
         return

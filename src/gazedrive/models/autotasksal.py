@@ -31,8 +31,8 @@ import torch.nn.functional as F
 from torch import nn
 
 from gazedrive.config import StageConfig
-from gazedrive.models import losses as L
 from gazedrive.models.driver import Driver
+from gazedrive.models.losses import action_mse, attention_loss, kept_fraction
 
 INITIAL_LOGIT = 2.0
 
@@ -118,13 +118,13 @@ class AutoTaskSal(nn.Module):
         the ``visible_rows`` top rows (the HUD rows are zero in every input)."""
         attention, predicted = self(x, speed)
         attention = attention.float()
-        loss1 = L.attention_loss(attention, loss1_kind, reduction)
-        loss2 = L.action_mse(predicted, actions, reduction)
+        loss1 = attention_loss(attention, loss1_kind, reduction)
+        loss2 = action_mse(predicted, actions, reduction)
         return {
             "loss": lambda1 * loss1 + lambda2 * loss2,
             "loss1": loss1,
             "loss2": loss2,
-            "kept": L.kept_fraction(
+            "kept": kept_fraction(
                 attention.detach(), visible_rows=visible_rows, reduction=reduction
             ),
         }

@@ -3,7 +3,7 @@
 A driver run can answer frames → actions four ways:
 
 - ``torch``:     :class:`~gazedrive.models.pipeline.Pipeline` in fp32, the reference;
-- ``int8``:      :func:`~gazedrive.models.fast.fast_pipeline`, static int8 convolutions frozen
+- ``int8``:      :func:`~gazedrive.models.int8.fast_pipeline`, static int8 convolutions frozen
                  into TorchScript (one-frame drivers without the speed only);
 - ``onnx``:      the graph of :func:`~gazedrive.models.export.export_onnx` in ONNX Runtime fp32;
 - ``onnx_int8``: that graph statically quantized by ``onnxruntime.quantization`` (QDQ, int8

@@ -13,7 +13,7 @@ import torch
 from gazedrive.errors import GazedriveError
 from gazedrive.io import atomic_path
 from gazedrive.models.export import export_onnx
-from gazedrive.models.fast import fast_pipeline
+from gazedrive.models.int8 import fast_pipeline
 from gazedrive.models.pipeline import Pipeline, speed_batch
 
 BACKENDS = ("torch", "int8", "onnx", "onnx_int8")

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from gazedrive import constants as K
+from gazedrive import constants
 from gazedrive.data.folders import CONFIG_FILE
 from gazedrive.data.info import check_frame_shape
 from gazedrive.errors import GazedriveError
@@ -91,8 +91,8 @@ class RunInfo:
         object.__setattr__(self, "frame_shape", shape)
         if not _whole(self.hud_rows) or not 0 <= self.hud_rows < shape[0]:
             fail("hud_rows", f"a whole number in [0, {shape[0]})")
-        if self.camera not in K.CAMERAS:
-            fail("camera", " or ".join(repr(c) for c in K.CAMERAS))
+        if self.camera not in constants.CAMERAS:
+            fail("camera", " or ".join(repr(c) for c in constants.CAMERAS))
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], where: str = CONFIG_FILE) -> RunInfo:

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 from PIL import Image
 
-from gazedrive import constants as K
+from gazedrive import constants
 from gazedrive.data.folders import episode_name
 from gazedrive.data.reader import DatasetReader
 from gazedrive.data.salmaps import SalmapsReader
@@ -73,7 +73,7 @@ def _choose_episode(reader: DatasetReader, episode: int | None) -> int:
 
 def _salmaps(reader: DatasetReader, episode: int, hash_: str | None, shape, length):
     """(SalmapsReader, SalmapEpisode) or (None, None) when there are no maps to show."""
-    if not hash_ and not (reader.root / K.SALMAPS_DIR).is_dir():
+    if not hash_ and not (reader.root / constants.SALMAPS_DIR).is_dir():
         return None, None
     salmaps = SalmapsReader(reader.root, hash_ or None)
     if episode not in salmaps.episode_indices():
@@ -89,18 +89,18 @@ def _sync_gaze(root: Path, episode: int, hash_: str | None, length: int, require
     from gazedrive.gaze.sync.dataset import latest_sync, load_sync, sync_folder
 
     if not hash_:
-        if not (root / K.SYNC_DIR).is_dir():
+        if not (root / constants.SYNC_DIR).is_dir():
             return None
         hash_ = latest_sync(root)
     elif required:  # the user's --sync: a hash or a unique prefix, as every stage reads it
         hash_ = sync_folder(root, hash_).name
-    path = root / K.SYNC_DIR / hash_ / f"{episode_name(episode)}.parquet"
+    path = root / constants.SYNC_DIR / hash_ / f"{episode_name(episode)}.parquet"
     if not path.is_file() and not required:
         return None
     table = load_sync(root, hash_, episode)
     x = np.full(length, np.nan)
     y = np.full(length, np.nan)
-    idx = table[K.FRAME_INDEX].to_numpy(int)
+    idx = table[constants.FRAME_INDEX].to_numpy(int)
     ok = table["valid"].to_numpy(bool) & (idx >= 0) & (idx < length)
     x[idx[ok]], y[idx[ok]] = table["x"].to_numpy(float)[ok], table["y"].to_numpy(float)[ok]
     return x, y, hash_
@@ -109,7 +109,7 @@ def _sync_gaze(root: Path, episode: int, hash_: str | None, length: int, require
 def _metadata(reader: DatasetReader, episode: int, meta: dict, extra: dict) -> list[tuple]:
     rows: dict[str, Any] = {"dataset": str(reader.root), "episode": episode}
     eps = reader.episodes
-    row = eps[eps[K.EPISODE_INDEX] == episode]
+    row = eps[eps[constants.EPISODE_INDEX] == episode]
     if len(row):
         rows.update(row.iloc[0].to_dict())
     rows.update({k: v for k, v in meta.items() if not isinstance(v, (dict, list))})
@@ -119,7 +119,7 @@ def _metadata(reader: DatasetReader, episode: int, meta: dict, extra: dict) -> l
     collect = info.collect
     rows.update({f"collect.{k}": collect[k] for k in COLLECT_KEYS if k in collect})
     rows.update(extra)
-    return [(k, _fmt(v)) for k, v in rows.items() if k != K.EPISODE_INDEX]
+    return [(k, _fmt(v)) for k, v in rows.items() if k != constants.EPISODE_INDEX]
 
 
 def _fmt(value: Any) -> str:
@@ -207,7 +207,7 @@ def build_viewer(
         "frames": [png_data_uri(ep.frames[i]) for i in shown],
         "maps": None if maps is None else [png_data_uri(_map_u8(maps.maps[i])) for i in shown],
         "gaze": None if gx is None else {"x": _rounded(gx, 2), "y": _rounded(gy, 2)},
-        "t": _rounded(table[K.TIMESTAMP].to_numpy(float)),
+        "t": _rounded(table[constants.TIMESTAMP].to_numpy(float)),
         "traces": {c: _rounded(table[c].to_numpy(float)) for c in TRACE_COLUMNS if c in table},
     }
     title = f"episode {episode} · {reader.root.name}"
@@ -279,7 +279,7 @@ def _video_frame(s: _Shown, i: int, zoom: int) -> np.ndarray:
     both = np.concatenate([frame, gap, np.asarray(right)], axis=1)
     strip = Image.new("RGB", (both.shape[1], 18), (20, 20, 20))
     table = s.ep.table
-    text = f"frame {i}  {float(table[K.TIMESTAMP].iloc[i]):6.2f} s"
+    text = f"frame {i}  {float(table[constants.TIMESTAMP].iloc[i]):6.2f} s"
     for name, fmt in (("steer", "+.2f"), ("gas", ".2f"), ("brake", ".2f"), ("speed", ".1f")):
         if name in table:
             text += f"  {name} {float(table[name].iloc[i]):{fmt}}"

@@ -18,7 +18,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TextIO
 
-from gazedrive import constants as K
+from gazedrive import constants
 from gazedrive.errors import GazedriveError
 from gazedrive.io import write_json
 from gazedrive.parallel import require_ray
@@ -45,7 +45,7 @@ def _collect(scale: Scale, data: Path, ray: str | None) -> None:
     config = CollectConfig(
         episodes=scale.episodes, max_steps=scale.max_steps, noise=scale.noise, camera=scale.camera
     )
-    resume = (data / K.META_DIR / K.INFO_FILE).is_file()
+    resume = (data / constants.META_DIR / constants.INFO_FILE).is_file()
     collect(config, data, workers=scale.workers, resume=resume, overwrite=False, ray=ray)
 
 

@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from gazedrive import constants as K
+from gazedrive import constants
 from gazedrive.config import ResumeRule, StageConfig, check_resume, option_names
 from gazedrive.data.episode import Episode
 from gazedrive.data.folders import episode_indices_in, episode_name
@@ -22,11 +22,11 @@ from gazedrive.data.reader import episode_data_files
 from gazedrive.data.writer import DatasetWriter, rebuild_index, write_episode
 from gazedrive.errors import GazedriveError
 from gazedrive.parallel import Executor, require_folder
+from gazedrive.sim.cameras import camera_params, make_camera
 from gazedrive.sim.env import ENV_ID, FPS
 from gazedrive.sim.gym_env import camera_env
 from gazedrive.sim.oracle import OracleParams, PurePursuitOracle
 from gazedrive.sim.recorder import EpisodeRecorder
-from gazedrive.sim.view import camera_params, make_camera
 
 TRACK_SEED_LIMIT = 2**31
 
@@ -56,8 +56,8 @@ class CollectConfig(StageConfig):
         default="top",
         metadata={
             "help": "top: CarRacing's top-down chase view; hood: a first-person road view "
-            "drawn from the same world (sim/hood.py, no HUD)",
-            "choices": K.CAMERAS,
+            "drawn from the same world (sim/hood_camera.py, no HUD)",
+            "choices": constants.CAMERAS,
         },
     )
     frame_size: int = field(
@@ -91,15 +91,17 @@ class CollectConfig(StageConfig):
             raise ValueError(f"noise must be a number in [0, 10], got {self.noise}")
         if not 0 <= self.noise_correlation < 1:
             raise ValueError(f"noise_correlation must be in [0, 1), got {self.noise_correlation}")
-        if self.camera not in K.CAMERAS:
-            raise ValueError(f"camera must be one of {', '.join(K.CAMERAS)}, got {self.camera!r}")
+        if self.camera not in constants.CAMERAS:
+            raise ValueError(
+                f"camera must be one of {', '.join(constants.CAMERAS)}, got {self.camera!r}"
+            )
         if self.camera == "top" and self.frame_size != 96:
             raise ValueError(
                 "the top-down camera renders 96×96 only; use --camera hood for other sizes"
             )
-        if not K.MIN_FRAME_SIZE <= self.frame_size <= K.MAX_FRAME_SIZE:
+        if not constants.MIN_FRAME_SIZE <= self.frame_size <= constants.MAX_FRAME_SIZE:
             raise ValueError(
-                f"frame_size must be between {K.MIN_FRAME_SIZE} and {K.MAX_FRAME_SIZE}, "
+                f"frame_size must be between {constants.MIN_FRAME_SIZE} and {constants.MAX_FRAME_SIZE}, "
                 f"got {self.frame_size}"
             )
         OracleParams(**self.oracle)
@@ -160,7 +162,7 @@ def _worker_init() -> None:
 def _collect_one(args: tuple[dict, str, int]) -> dict:
     config_dict, root, episode = args
     config = CollectConfig(**config_dict)
-    require_folder(Path(root) / K.META_DIR)  # on a Ray node: the shared dataset folder
+    require_folder(Path(root) / constants.META_DIR)  # on a Ray node: the shared dataset folder
     ep = record_episode(config, episode)
     write_episode(root, episode, ep)
     return {"episode": episode, "frames": len(ep.table), **ep.meta}
@@ -178,7 +180,7 @@ COLLECT_RESUME = ResumeRule(
 
 def prepare_output(out: Path, config: CollectConfig, resume: bool, overwrite: bool) -> list[int]:
     """Check the output folder and return the episode indices still to record."""
-    info_path = out / K.META_DIR / K.INFO_FILE
+    info_path = out / constants.META_DIR / constants.INFO_FILE
     if resume and overwrite:
         raise GazedriveError("choose one of --resume and --overwrite, not both")
     if out.exists() and not out.is_dir():
@@ -207,8 +209,8 @@ def prepare_output(out: Path, config: CollectConfig, resume: bool, overwrite: bo
     # An episode is done when both its files are there: one whose frames file is gone (or
     # never renamed into place) is recorded again, not left half in the dataset.
     done = (
-        set(episode_indices_in(out / K.DATA_DIR, ".parquet"))
-        & set(episode_indices_in(out / K.FRAMES_DIR, ".npz"))
+        set(episode_indices_in(out / constants.DATA_DIR, ".parquet"))
+        & set(episode_indices_in(out / constants.FRAMES_DIR, ".npz"))
         if resume
         else set()
     )
@@ -269,7 +271,7 @@ def collect(
     bar = tqdm(total=len(jobs), desc="collect", unit="ep", disable=not progress)
     committed = False
     recorded = config
-    if resume and (out / K.META_DIR / K.INFO_FILE).is_file():
+    if resume and (out / constants.META_DIR / constants.INFO_FILE).is_file():
         # A resume asking for fewer episodes than the dataset holds keeps them all: info.json
         # must still count them (prepare_output checked everything else matches).
         before = int(DatasetInfo.read(out).collect.get("episodes", 0))
@@ -291,7 +293,7 @@ def collect(
 
 def _remove_new_dataset(out: Path, created_out: bool) -> None:
     """Undo what this run created in a folder that was new or empty before it."""
-    for sub in (K.META_DIR, K.DATA_DIR, K.FRAMES_DIR):
+    for sub in (constants.META_DIR, constants.DATA_DIR, constants.FRAMES_DIR):
         shutil.rmtree(out / sub, ignore_errors=True)
     if created_out:
         with contextlib.suppress(OSError):

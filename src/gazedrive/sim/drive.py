@@ -18,11 +18,11 @@ import numpy as np
 
 from gazedrive.data.frames import FrameHistory
 from gazedrive.data.writer import write_episode
+from gazedrive.sim.cameras import make_camera
 from gazedrive.sim.env import FPS, ROAD_HALF_WIDTH
 from gazedrive.sim.gym_env import CarRacingCameraEnv, camera_env
 from gazedrive.sim.oracle import OracleParams, PurePursuitOracle
 from gazedrive.sim.recorder import EpisodeRecorder
-from gazedrive.sim.view import make_camera
 
 # (camera=, frame_size=, max_steps=) → a Gymnasium env whose ``unwrapped`` is a
 # CarRacingCameraEnv; picklable (it travels to the workers). Default: the bare camera env.

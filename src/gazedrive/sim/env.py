@@ -14,7 +14,7 @@ from gymnasium.envs.box2d.car_racing import CarRacing
 from gymnasium.wrappers import OrderEnforcing, TimeLimit
 
 from gazedrive.sim.base import CarState, StepResult
-from gazedrive.sim.camera import TopDownCamera, zoom_at
+from gazedrive.sim.top_camera import TopDownCamera, zoom_at
 
 ENV_ID = "CarRacing-v3"
 FPS = 50.0

@@ -30,8 +30,8 @@ from gymnasium import spaces
 
 from gazedrive.data.frames import mask_hud
 from gazedrive.sim.base import Camera, CarState
+from gazedrive.sim.cameras import CameraView, make_camera
 from gazedrive.sim.env import FPS
-from gazedrive.sim.view import CameraView, make_camera
 
 # Far above anything the car reaches (the oracle's laps peak below 100 units/s); a finite
 # bound keeps the space well defined for normalising wrappers and the checker quiet.

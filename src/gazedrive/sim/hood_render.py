@@ -90,9 +90,9 @@ def _clip(poly: list[tuple[float, float, float]], planes: list[tuple[float, ...]
 
 
 class PinholeGround(Protocol):
-    """What the renderer reads of its camera: a :class:`~gazedrive.sim.hood.HoodCamera`.
+    """What the renderer reads of its camera: a :class:`~gazedrive.sim.hood_camera.HoodCamera`.
 
-    Typed here so that this module needs nothing from :mod:`gazedrive.sim.hood`, which
+    Typed here so that this module needs nothing from :mod:`gazedrive.sim.hood_camera`, which
     imports it.
     """
 
@@ -114,7 +114,7 @@ class PinholeGround(Protocol):
 
 
 class HoodRenderer:
-    """Renders uint8 (H, W, 3) hood frames for a :class:`~gazedrive.sim.hood.HoodCamera`.
+    """Renders uint8 (H, W, 3) hood frames for a :class:`~gazedrive.sim.hood_camera.HoodCamera`.
 
     Cheap to call every step: the world's polygons are converted to arrays once per track
     (cached on the ``road_poly`` list and colours) and the sky/ground background once per

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from gazedrive import constants as K
+from gazedrive import constants
 from gazedrive.data.episode import Episode
 from gazedrive.sim.base import CarState
 
@@ -50,23 +50,23 @@ class EpisodeRecorder:
 
     def columns(self) -> list[str]:
         return [
-            K.FRAME_INDEX,
-            K.TIMESTAMP,
-            *K.ACTION_COLUMNS,
-            *K.EXECUTED_COLUMNS,
-            *K.POSE_COLUMNS,
-            *K.TARGET_COLUMNS,
-            K.ZOOM,
+            constants.FRAME_INDEX,
+            constants.TIMESTAMP,
+            *constants.ACTION_COLUMNS,
+            *constants.EXECUTED_COLUMNS,
+            *constants.POSE_COLUMNS,
+            *constants.TARGET_COLUMNS,
+            constants.ZOOM,
             *self.extra_columns,
-            K.REWARD,
+            constants.REWARD,
         ]
 
     def table(self) -> pd.DataFrame:
         columns = self.columns()
         table = pd.DataFrame(self.rows, columns=columns)
-        table[K.FRAME_INDEX] = table[K.FRAME_INDEX].astype(np.int32)
+        table[constants.FRAME_INDEX] = table[constants.FRAME_INDEX].astype(np.int32)
         for c in columns[1:]:
-            table[c] = table[c].astype(np.float64 if c == K.TIMESTAMP else np.float32)
+            table[c] = table[c].astype(np.float64 if c == constants.TIMESTAMP else np.float32)
         return table
 
     def episode(
@@ -81,7 +81,7 @@ class EpisodeRecorder:
     ) -> Episode:
         """The finished episode; ``meta`` adds to the common metadata."""
         table = self.table()
-        times = table[K.TIMESTAMP].to_numpy()
+        times = table[constants.TIMESTAMP].to_numpy()
         common = {
             "seed": int(seed),
             "return": float(self.total_reward),

@@ -40,7 +40,7 @@ import shutil
 from pathlib import Path
 from typing import Any
 
-from gazedrive import constants as K
+from gazedrive import constants
 from gazedrive.config import check_resume
 from gazedrive.data.folders import episode_name
 from gazedrive.data.reader import DatasetReader
@@ -60,10 +60,13 @@ RUN_FILES = (CONFIG_FILE, WEIGHTS_FILE, ATTENTION_FILE, "metrics.jsonl")
 
 def link_dataset(source: Path, target: Path) -> None:
     """``target`` holds every episode of ``source`` as hard links (copies across devices)."""
-    for sub in (K.META_DIR, K.DATA_DIR, K.FRAMES_DIR):
+    for sub in (constants.META_DIR, constants.DATA_DIR, constants.FRAMES_DIR):
         (target / sub).mkdir(parents=True, exist_ok=True)
-    shutil.copy2(source / K.META_DIR / K.INFO_FILE, target / K.META_DIR / K.INFO_FILE)
-    for sub in (K.DATA_DIR, K.FRAMES_DIR):
+    shutil.copy2(
+        source / constants.META_DIR / constants.INFO_FILE,
+        target / constants.META_DIR / constants.INFO_FILE,
+    )
+    for sub in (constants.DATA_DIR, constants.FRAMES_DIR):
         for path in (source / sub).glob("ep_*"):
             dest = target / sub / path.name
             if dest.exists():
@@ -82,8 +85,8 @@ def round_episodes(config: DaggerConfig, round_: int) -> list[int]:
 def drop_episodes(data: Path, indices: list[int]) -> None:
     """Remove a half-done round's episodes (data file first: it is the commit point)."""
     for i in indices:
-        (data / K.DATA_DIR / f"{episode_name(i)}.parquet").unlink(missing_ok=True)
-        (data / K.FRAMES_DIR / f"{episode_name(i)}.npz").unlink(missing_ok=True)
+        (data / constants.DATA_DIR / f"{episode_name(i)}.parquet").unlink(missing_ok=True)
+        (data / constants.FRAMES_DIR / f"{episode_name(i)}.npz").unlink(missing_ok=True)
 
 
 def dagger(
@@ -116,7 +119,7 @@ def dagger(
             f"{base.fusion!r}) trains on each frame's true gaze map, and DAgger's drives "
             "record no gaze; DAgger needs a driver that sees the frames (and the speed) only"
         )
-    if not (Path(base.data) / K.META_DIR).is_dir():  # before anything is written to out
+    if not (Path(base.data) / constants.META_DIR).is_dir():  # before anything is written to out
         raise GazedriveError(
             f"{base_run / CONFIG_FILE}: field 'data' is {base.data!r}, not a dataset folder from "
             f"here (a run saved before folders were stored absolute names it relative to the "
@@ -258,7 +261,12 @@ def _drive_round(
             stop_off_road=config.stop_off_road,
             record_to=str(data),
             episode_index=index,
-            meta={"source": "dagger", "round": round_, "beta": beta, "split": K.SPLIT_TRAIN},
+            meta={
+                "source": "dagger",
+                "round": round_,
+                "beta": beta,
+                "split": constants.SPLIT_TRAIN,
+            },
         )
         for j, index in enumerate(episodes)
     ]
@@ -288,4 +296,4 @@ def dagger_episodes(reader: DatasetReader) -> list[int]:
     eps = reader.episodes
     if "source" not in eps.columns:
         return []
-    return [int(i) for i in eps[eps["source"] == "dagger"][K.EPISODE_INDEX]]
+    return [int(i) for i in eps[eps["source"] == "dagger"][constants.EPISODE_INDEX]]

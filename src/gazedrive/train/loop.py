@@ -30,13 +30,22 @@ from tqdm import tqdm
 
 from gazedrive import machine
 from gazedrive.config import ResumeRule, check_resume, option_names
-from gazedrive.data import datasets as D
+from gazedrive.data import datasets
 from gazedrive.data.folders import CONFIG_FILE  # one name for run and stage configs
 from gazedrive.errors import GazedriveError
 from gazedrive.io import atomic_write, write_json
 from gazedrive.models.io import WEIGHTS_FILE, save_model
-from gazedrive.train import checkpoint as C
 from gazedrive.train import distributed
+from gazedrive.train.checkpoint import (
+    CHECKPOINT_DIR,
+    has_checkpoint,
+    load_latest,
+    load_optimizer_state,
+    optimizer_state,
+    rng_state,
+    save_checkpoint,
+    set_rng_state,
+)
 from gazedrive.train.config import TrainConfig, absolute_paths
 from gazedrive.train.distributed import DistContext
 from gazedrive.train.options import TrainOptions
@@ -72,7 +81,7 @@ class Trainer:
     def train_step(self, indices: torch.Tensor) -> float:
         """One global batch: this rank's shard forward/backward, all-reduce, update.
         Returns the sum of the per-sample losses of this rank's shard."""
-        local = D.shard(indices, self.ctx.rank, self.ctx.world)
+        local = datasets.shard(indices, self.ctx.rank, self.ctx.world)
         self.compute.zero_grad()
         total = 0.0
         if len(local):
@@ -93,12 +102,12 @@ class Trainer:
     @torch.inference_mode()
     def evaluate(self) -> dict[str, float]:
         """Validation means of every per-sample value, with the fp32 master weights."""
-        data, size = self.task.val_data, D.data_size(self.task.val_data)
-        mine = D.shard(torch.arange(size), self.ctx.rank, self.ctx.world)
+        data, size = self.task.val_data, datasets.data_size(self.task.val_data)
+        mine = datasets.shard(torch.arange(size), self.ctx.rank, self.ctx.world)
         keys = self.task.metric_keys
         sums = torch.zeros(len(keys) + 1, dtype=torch.float64)
         model = self.module.eval()
-        for idx in D.batch_indices(mine, self.config.eval_batch_size):
+        for idx in datasets.batch_indices(mine, self.config.eval_batch_size):
             out = self.task.per_sample(
                 model, self._to_device(self.task.batch(data, idx)), torch.float32
             )
@@ -110,19 +119,19 @@ class Trainer:
 
     def state_tensors(self) -> dict[str, torch.Tensor]:
         tensors = {f"model.{k}": v for k, v in self.module.state_dict().items()}
-        optim_tensors, _ = C.optimizer_state(self.optimizer)
+        optim_tensors, _ = optimizer_state(self.optimizer)
         return {**tensors, **optim_tensors}
 
     def checkpoint_state(self) -> dict[str, Any]:
-        _, optim_scalars = C.optimizer_state(self.optimizer)
-        return {"optimizer": optim_scalars, "rng": C.rng_state()}
+        _, optim_scalars = optimizer_state(self.optimizer)
+        return {"optimizer": optim_scalars, "rng": rng_state()}
 
     def load_state(self, tensors: dict[str, torch.Tensor], state: dict[str, Any]) -> None:
         with torch.no_grad():
             for name, value in self.module.state_dict().items():
                 value.copy_(tensors[f"model.{name}"])
-        C.load_optimizer_state(self.optimizer, tensors, state["optimizer"])
-        C.set_rng_state(state["rng"])
+        load_optimizer_state(self.optimizer, tensors, state["optimizer"])
+        set_rng_state(state["rng"])
         self.compute.refresh()
 
 
@@ -144,7 +153,7 @@ def fit(
     prepare_run(run, resume, overwrite, ctx)
     config = TrainConfig.from_dict({**config.to_dict(), **task.resolved, "world_size": ctx.world})
     trainer = Trainer(config, task, ctx)
-    saved = C.load_latest(run) if resume else None
+    saved = load_latest(run) if resume else None
     if saved is not None:
         tensors, state = saved
         check_resume_config(run, state["config"], config)
@@ -174,9 +183,9 @@ def fit(
 def _train_epoch(trainer: Trainer, epoch: int, progress: bool) -> dict[str, Any]:
     """One pass over the fit samples in this epoch's seeded order; the epoch's metrics row."""
     config, task, ctx = trainer.config, trainer.task, trainer.ctx
-    n = D.data_size(task.fit_data)
+    n = datasets.data_size(task.fit_data)
     started = time.perf_counter()
-    batches = D.batch_indices(D.epoch_order(n, epoch, config.seed), config.batch_size)
+    batches = datasets.batch_indices(datasets.epoch_order(n, epoch, config.seed), config.batch_size)
     bar = tqdm(
         batches,
         desc=f"{config.task} epoch {epoch}/{config.epochs}",
@@ -220,7 +229,7 @@ def _end_epoch(
             "best": best,
             "config": trainer.config.to_dict(),
         }
-        C.save_checkpoint(run, epoch, trainer.state_tensors(), state)
+        save_checkpoint(run, epoch, trainer.state_tensors(), state)
         text = "".join(json.dumps(r, sort_keys=True) + "\n" for r in rows)
         atomic_write(run / METRICS_FILE, lambda p: p.write_text(text))
     distributed.barrier(trainer.ctx)
@@ -228,7 +237,7 @@ def _end_epoch(
 
 def check_run(run: Path, resume: bool, overwrite: bool) -> None:
     """Refuse to start over an existing run unless told to resume or overwrite (no writes)."""
-    exists = (run / CONFIG_FILE).exists() or C.has_checkpoint(run)
+    exists = (run / CONFIG_FILE).exists() or has_checkpoint(run)
     # --resume without a complete checkpoint (killed before epoch 0 was saved) starts afresh.
     if exists and not resume and not overwrite:
         raise GazedriveError(
@@ -239,7 +248,7 @@ def check_run(run: Path, resume: bool, overwrite: bool) -> None:
 def prepare_run(run: Path, resume: bool, overwrite: bool, ctx: DistContext) -> None:
     check_run(run, resume, overwrite)
     if overwrite and ctx.is_main:
-        shutil.rmtree(run / C.CHECKPOINT_DIR, ignore_errors=True)
+        shutil.rmtree(run / CHECKPOINT_DIR, ignore_errors=True)
         for name in RUN_FILES:
             (run / name).unlink(missing_ok=True)
     distributed.barrier(ctx)
@@ -261,7 +270,7 @@ TRAIN_RESUME = ResumeRule(
 def check_resume_config(run: Path, saved: dict[str, Any], config: TrainConfig) -> None:
     """Refuse to continue ``run``'s checkpoint with another config; a run saved before
     folders were stored absolute names them relative to where it was trained from."""
-    check_resume(run / C.CHECKPOINT_DIR, absolute_paths(saved), config.to_dict(), TRAIN_RESUME)
+    check_resume(run / CHECKPOINT_DIR, absolute_paths(saved), config.to_dict(), TRAIN_RESUME)
 
 
 def run_description(config: TrainConfig, task: Task) -> dict[str, Any]:
@@ -280,8 +289,8 @@ def run_description(config: TrainConfig, task: Task) -> dict[str, Any]:
         "frame_shape": task.frame_shape,  # as the camera renders them (the pipeline's input)
         "hud_rows": task.hud_rows,
         "camera": task.camera,
-        "fit_samples": D.data_size(task.fit_data),
-        "val_samples": D.data_size(task.val_data),
+        "fit_samples": datasets.data_size(task.fit_data),
+        "val_samples": datasets.data_size(task.val_data),
         "versions": {"gazedrive": __version__, "torch": torch.__version__},
         # What decided --precision auto (bf16 only with native bf16), and where it ran.
         "cpu": {"name": machine.cpu_name(), **machine.cpu_features()},

@@ -15,12 +15,12 @@ from typing import Any
 import torch
 from torch import nn
 
-from gazedrive.data import datasets as D
+from gazedrive.data import datasets
 from gazedrive.data.frames import frames_to_input, history_index
 from gazedrive.data.reader import DatasetReader
 from gazedrive.data.salmaps import SalmapsReader
 from gazedrive.errors import GazedriveError
-from gazedrive.models import losses as L
+from gazedrive.models import losses
 from gazedrive.models.attention import (
     NET_INPUTS,
     TRAINING_ONLY_FUSIONS,
@@ -70,16 +70,16 @@ class Task:
         """Frames and actions of the fit and validation episodes (drivers and Net1 share them)."""
         reader = DatasetReader(config.data)
         self._read_dataset_info(reader)
-        fit, val = D.split_episodes(reader, config.val_fraction, config.split_seed)
+        fit, val = datasets.split_episodes(reader, config.val_fraction, config.split_seed)
         self.episodes = {"fit": fit, "val": val}
-        self.fit_data = D.load_driving(reader, fit, progress)
-        self.val_data = D.load_driving(reader, val, progress)
+        self.fit_data = datasets.load_driving(reader, fit, progress)
+        self.val_data = datasets.load_driving(reader, val, progress)
 
     def batch(
         self, data: dict[str, torch.Tensor], indices: torch.Tensor
     ) -> dict[str, torch.Tensor]:
         """The samples ``indices`` of ``data`` (the fit or validation tensors)."""
-        return D.take(data, indices)
+        return datasets.take(data, indices)
 
     def per_sample(
         self, model: nn.Module, batch: dict[str, torch.Tensor], dtype: torch.dtype
@@ -104,18 +104,20 @@ class RoadSalTask(Task):
         reader = DatasetReader(config.data)
         self._read_dataset_info(reader)
         salmaps = SalmapsReader(reader.root, config.salmaps)
-        fit, val = D.split_episodes(reader, config.val_fraction, config.split_seed)
+        fit, val = datasets.split_episodes(reader, config.val_fraction, config.split_seed)
         self.episodes = {"fit": fit, "val": val}
         size = RoadSalConfig().output_size
-        self.fit_data = D.load_saliency(reader, salmaps, fit, size, config.include_aug, progress)
-        self.val_data = D.load_saliency(reader, salmaps, val, size, False, progress)
+        self.fit_data = datasets.load_saliency(
+            reader, salmaps, fit, size, config.include_aug, progress
+        )
+        self.val_data = datasets.load_saliency(reader, salmaps, val, size, False, progress)
         torch.manual_seed(config.seed)
         self.module = self.saved = self.make_module()
         self.resolved = {"salmaps": salmaps.hash}
 
     def per_sample(self, model, batch, dtype):
         predicted = model(model_input(batch["frames"], dtype))
-        return {"loss": L.cosine_loss(predicted, batch["targets"], reduction="none")}  # eq. 2
+        return {"loss": losses.cosine_loss(predicted, batch["targets"], reduction="none")}  # eq. 2
 
 
 class SalFCNTask(RoadSalTask):
@@ -126,7 +128,7 @@ class SalFCNTask(RoadSalTask):
 
     def per_sample(self, model, batch, dtype):
         log_density = model(model_input(batch["frames"], dtype))
-        return {"loss": L.kld_cc_loss(log_density, batch["targets"], reduction="none")}
+        return {"loss": losses.kld_cc_loss(log_density, batch["targets"], reduction="none")}
 
 
 class DriverTask(Task):
@@ -144,7 +146,9 @@ class DriverTask(Task):
             reader = DatasetReader(config.data)
             salmaps = SalmapsReader(reader.root, config.salmaps)
             for name, data in (("fit", self.fit_data), ("val", self.val_data)):
-                data["gaze"] = D.load_gaze_maps(reader, salmaps, self.episodes[name], 96, progress)
+                data["gaze"] = datasets.load_gaze_maps(
+                    reader, salmaps, self.episodes[name], 96, progress
+                )
             self.resolved = {"salmaps": salmaps.hash}
         self.history = config.history
         if config.history > 1:  # each sample's stacked frames, by row index (oldest first)
@@ -191,9 +195,9 @@ class DriverTask(Task):
         """With a frame history, ``frames`` (and ``attn``) come as (B, K, ...): each sample's
         K stacked frames, gathered by the precomputed row index."""
         if self.history == 1:
-            return D.take(data, indices)
+            return datasets.take(data, indices)
         per_row = {k: v for k, v in data.items() if k not in ("history", "frames", "attn")}
-        out = D.take(per_row, indices)
+        out = datasets.take(per_row, indices)
         rows = data["history"].index_select(0, indices)
         for key in ("frames", "attn"):
             if key in data:
@@ -205,11 +209,11 @@ class DriverTask(Task):
         x = driver_input(batch, self.kind, self.floor, self.fusion).to(dtype)
         keep = None
         if self.fusion == "gaze-dropout":
-            keep = L.gaze_keep(self.training_map(batch), self.keep_min).to(dtype)
+            keep = losses.gaze_keep(self.training_map(batch), self.keep_min).to(dtype)
         predicted, speed, coverage = model.predict(x, batch["speed"], keep)
-        sq = L.per_action_mse(predicted, batch["actions"], reduction="none")
+        sq = losses.per_action_mse(predicted, batch["actions"], reduction="none")
         out = {
-            "loss": L.action_mse(predicted, batch["actions"], reduction="none"),  # eq. 4
+            "loss": losses.action_mse(predicted, batch["actions"], reduction="none"),  # eq. 4
             "mse_steer": sq[:, 0],
             "mse_gas": sq[:, 1],
             "mse_brake": sq[:, 2],
@@ -217,12 +221,12 @@ class DriverTask(Task):
         # With an auxiliary loss, "loss" (the training objective) is the action MSE plus the
         # weighted auxiliary terms; Table 1 reads the mse_* keys.
         if speed is not None:
-            out["speed_loss"] = L.speed_loss(
+            out["speed_loss"] = losses.speed_loss(
                 speed, normalise_speed(batch["speed"]), reduction="none"
             )
             out["loss"] = out["loss"] + self.speed_weight * out["speed_loss"]
         if coverage is not None:
-            out["coverage_loss"] = L.coverage_loss(coverage, self.training_map(batch), "none")
+            out["coverage_loss"] = losses.coverage_loss(coverage, self.training_map(batch), "none")
             out["loss"] = out["loss"] + self.coverage_weight * out["coverage_loss"]
         return out
 
@@ -279,10 +283,10 @@ class AutoTaskSalTask(Task):
 def raw_mse(driver: nn.Module, data: dict[str, torch.Tensor], batch_size: int) -> float:
     """Net2's (Model1's) action MSE on raw frames: the reference LOSS2 is compared with."""
     total, n = 0.0, 0
-    for start in range(0, D.data_size(data), batch_size):
+    for start in range(0, datasets.data_size(data), batch_size):
         x = frames_to_input(data["frames"][start : start + batch_size])
         predicted = driver(x, data["speed"][start : start + batch_size])
-        sq = L.action_mse(predicted, data["actions"][start : start + batch_size], "none")
+        sq = losses.action_mse(predicted, data["actions"][start : start + batch_size], "none")
         total, n = total + float(sq.sum()), n + len(sq)
     return total / max(n, 1)
 

@@ -25,7 +25,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from gazedrive import constants as K
+from gazedrive import constants
 from gazedrive.config import StageConfig
 from gazedrive.data.reader import DatasetReader
 from gazedrive.errors import GazedriveError
@@ -229,7 +229,7 @@ def plan_episodes(
             )
         else:  # in order onto a list of episodes that names one twice: a damaged index
             raise GazedriveError(
-                f"{root}: episode {episode} is listed twice in {K.META_DIR}/{K.EPISODES_FILE}; "
+                f"{root}: episode {episode} is listed twice in {constants.META_DIR}/{constants.EPISODES_FILE}; "
                 "expected each episode once"
             )
     missing = sorted(set(plan.values()) - set(episodes))
@@ -263,7 +263,7 @@ def attach(
     refuse_existing(root, list(streams), overwrite)
     refuse_mixed_sources(root, list(streams), config)
     written = {ep: write_stream(root, ep, s) for ep, s in streams.items()}
-    config.save(root / K.GAZE_DIR / "config.json")
+    config.save(root / constants.GAZE_DIR / "config.json")
     return written
 
 

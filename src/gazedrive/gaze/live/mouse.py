@@ -35,15 +35,15 @@ from pathlib import Path
 
 import numpy as np
 
-from gazedrive import constants as K
+from gazedrive import constants
 from gazedrive.config import StageConfig
 from gazedrive.data.episode import Episode
 from gazedrive.errors import GazedriveError
 from gazedrive.gaze.live.window import HumanView
 from gazedrive.gaze.stream import GazeStream
+from gazedrive.sim.cameras import make_camera
 from gazedrive.sim.oracle import PurePursuitOracle
 from gazedrive.sim.recorder import EpisodeRecorder
-from gazedrive.sim.view import make_camera
 
 ORACLE_COLUMNS = ("oracle_steer", "oracle_gas", "oracle_brake")
 
@@ -243,7 +243,7 @@ def record_human_episode(
     from gazedrive.sim.collect import simulator_info
 
     out = Path(out)
-    info = out / K.META_DIR / K.INFO_FILE
+    info = out / constants.META_DIR / constants.INFO_FILE
     if out.exists() and any(out.iterdir()) and not info.is_file():
         raise GazedriveError(f"{out}: exists and is not a gazedrive dataset")
     wanted = simulator_info(camera, frame_size, drive={"driver": "human", "gaze": "mouse"})
@@ -255,7 +255,7 @@ def record_human_episode(
                 f"camera; drive with --camera {have.camera} --frame-size {have.width} "
                 "or choose another --out"
             )
-    done = episode_indices_in(out / K.DATA_DIR, ".parquet")
+    done = episode_indices_in(out / constants.DATA_DIR, ".parquet")
     index = (done[-1] + 1 if done else 0) if episode is None else episode
     if index in done:
         raise GazedriveError(f"{out}: episode {index} already exists; choose another --episode")
@@ -274,7 +274,7 @@ def record_human_episode(
     write_stream(out, index, stream)  # the data file, written next, is the episode's commit point
     write_episode(out, index, ep)
     rebuild_index(out)
-    gaze_config.save(out / K.GAZE_DIR / "config.json")
+    gaze_config.save(out / constants.GAZE_DIR / "config.json")
     return index
 
 

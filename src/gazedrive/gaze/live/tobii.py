@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from gazedrive import constants as K
+from gazedrive import constants
 from gazedrive.config import StageConfig
 from gazedrive.data.reader import DatasetReader
 from gazedrive.errors import GazedriveError
@@ -248,5 +248,5 @@ def record_tobii(
     stream = recorder.to_stream()
     stream.extra["playback_finished"] = finished
     written = write_stream(root, episode, stream)
-    config.save(Path(root) / K.GAZE_DIR / "config.json")
+    config.save(Path(root) / constants.GAZE_DIR / "config.json")
     return written

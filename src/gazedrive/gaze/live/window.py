@@ -4,7 +4,7 @@ The recorded frame is the dataset's (``frame_size`` square, through ``camera``, 
 ``collect`` records); the window shows the same moment at display resolution, ``scale``
 window pixels per frame pixel, above a strip with the car's speed that is never recorded:
 
-- hood: the same :class:`~gazedrive.sim.hood.HoodCamera` drawn a second time at the view's
+- hood: the same :class:`~gazedrive.sim.hood_camera.HoodCamera` drawn a second time at the view's
   size (same field of view, pitch and eye: only the pixel count differs), so the window is
   sharp and every window pixel maps to the same ray as its frame pixel;
 - top: CarRacing's 96-px frame, scaled smoothly (bilinear) rather than blown up in blocks.
@@ -20,9 +20,9 @@ import dataclasses
 
 import numpy as np
 
+from gazedrive.sim.cameras import CameraView, make_camera
 from gazedrive.sim.env import CarRacingSimulator
-from gazedrive.sim.hood import HoodRenderer
-from gazedrive.sim.view import CameraView, make_camera
+from gazedrive.sim.hood_camera import HoodRenderer
 
 STRIP_PX = 44  # height of the speed strip under the view, window pixels
 FULL_BAR_SPEED = 100.0  # units/s at which the speed bar is full (the oracle tops out near 90)

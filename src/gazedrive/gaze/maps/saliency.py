@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from gazedrive import constants as K
+from gazedrive import constants
 from gazedrive.config import StageConfig
 from gazedrive.data.folders import episode_name
 from gazedrive.data.frames import mask_hud
@@ -160,7 +160,7 @@ def salmaps_dataset(
     ]
     if not episodes:
         raise GazedriveError(f"{synced}: holds no synced episode of {root}")
-    out = root / K.SALMAPS_DIR / config.config_hash()
+    out = root / constants.SALMAPS_DIR / config.config_hash()
     shown = None
     for i in tqdm(episodes, desc="salmaps", unit="ep", disable=not progress):
         points = load_sync(root, config.sync_hash, i)

@@ -40,7 +40,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from tqdm import tqdm
 
-from gazedrive import constants as K
+from gazedrive import constants
 from gazedrive.data.folders import episode_name, pick_config_folder
 from gazedrive.data.read_errors import TO_PANDAS_ERRORS, reason
 from gazedrive.data.reader import DatasetReader
@@ -70,7 +70,7 @@ def sync_episode(
 
 
 def sync_dir(root: str | Path, config: SyncConfig) -> Path:
-    return Path(root) / K.SYNC_DIR / config.config_hash()
+    return Path(root) / constants.SYNC_DIR / config.config_hash()
 
 
 def sync_dataset(root: str | Path, config: SyncConfig, progress: bool = True) -> pd.DataFrame:
@@ -80,7 +80,7 @@ def sync_dataset(root: str | Path, config: SyncConfig, progress: bool = True) ->
     episodes = [i for i in reader.episode_indices() if i in set(have)]
     if not episodes:
         raise GazedriveError(
-            f"{Path(root) / K.GAZE_DIR}: no gaze streams for this dataset's episodes; run "
+            f"{Path(root) / constants.GAZE_DIR}: no gaze streams for this dataset's episodes; run "
             "`gazedrive gaze synth` or a `gazedrive gaze import-*` first"
         )
     height, width = reader.dataset_info.height, reader.dataset_info.width
@@ -89,10 +89,10 @@ def sync_dataset(root: str | Path, config: SyncConfig, progress: bool = True) ->
     for i in tqdm(episodes, desc="sync", unit="ep", disable=not progress):
         stream = read_stream(root, i)
         table, meta = reader.load_table(i), reader.load_meta(i)
-        where = f"{Path(root) / K.GAZE_DIR / episode_name(i)}.parquet"
+        where = f"{Path(root) / constants.GAZE_DIR / episode_name(i)}.parquet"
         points, fit = sync_episode(
             stream,
-            table[K.TIMESTAMP].to_numpy(np.float64),
+            table[constants.TIMESTAMP].to_numpy(np.float64),
             meta.get("sync_markers") or {},
             config,
             width,
@@ -107,7 +107,7 @@ def sync_dataset(root: str | Path, config: SyncConfig, progress: bool = True) ->
             pq.write_table(pa.Table.from_pandas(points, preserve_index=False), tmp)
         rows.append(
             {
-                K.EPISODE_INDEX: i,
+                constants.EPISODE_INDEX: i,
                 "source": source,
                 "frames": len(points),
                 "valid_frames": int(points["valid"].sum()),
@@ -128,7 +128,7 @@ def sync_dataset(root: str | Path, config: SyncConfig, progress: bool = True) ->
 
 
 def load_sync(root: str | Path, sync_hash: str, episode: int) -> pd.DataFrame:
-    path = Path(root) / K.SYNC_DIR / sync_hash / f"{episode_name(episode)}.parquet"
+    path = Path(root) / constants.SYNC_DIR / sync_hash / f"{episode_name(episode)}.parquet"
     if not path.is_file():
         raise GazedriveError(f"{path}: no synced gaze for episode {episode}; run gazedrive sync")
     try:
@@ -162,7 +162,7 @@ def _check_columns(table: pd.DataFrame, path: Path) -> None:
 def sync_folder(root: str | Path, sync_hash: str | None = None) -> Path:
     """``<root>/sync/<hash>/`` by hash or unique prefix, else the newest complete one."""
     return pick_config_folder(
-        Path(root) / K.SYNC_DIR, sync_hash, "sync output", f"`gazedrive sync` on {root}"
+        Path(root) / constants.SYNC_DIR, sync_hash, "sync output", f"`gazedrive sync` on {root}"
     )
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from gazedrive import constants as K
+from gazedrive import constants
 from gazedrive.gaze.sync.config import SyncConfig
 
 FRAMES_PER_BLOCK = 1 << 16  # ÷ window: frames synced at once, bounding memory
@@ -45,7 +45,7 @@ def sync_points(
         )
     return pd.DataFrame(
         {
-            K.FRAME_INDEX: np.arange(n_frames, dtype=np.int32),
+            constants.FRAME_INDEX: np.arange(n_frames, dtype=np.int32),
             "x": gx.astype(np.float32),
             "y": gy.astype(np.float32),
             "valid": has,

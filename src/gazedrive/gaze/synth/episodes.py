@@ -69,7 +69,7 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from gazedrive import constants as K
+from gazedrive import constants
 from gazedrive.data.reader import DatasetReader
 from gazedrive.errors import GazedriveError
 from gazedrive.gaze.stream import (
@@ -83,7 +83,7 @@ from gazedrive.gaze.synth.config import SynthGazeConfig
 from gazedrive.gaze.synth.eye import draw_fixations, min_jerk, road_view, sample_positions
 from gazedrive.gaze.synth.road import KINDS
 from gazedrive.sim.base import Camera
-from gazedrive.sim.view import camera_for
+from gazedrive.sim.cameras import camera_for
 
 __all__ = [
     "SynthGazeConfig",
@@ -109,7 +109,7 @@ def synthesize(
         raise GazedriveError(f"episode {episode}: metadata has no sync_markers start/end")
     rng = np.random.default_rng([config.seed, episode])
     view = road_view(table, track, camera, config)
-    times = table[K.TIMESTAMP].to_numpy(np.float64)
+    times = table[constants.TIMESTAMP].to_numpy(np.float64)
 
     def frame_of(t):
         return np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 1)
@@ -200,5 +200,5 @@ def synth_dataset(
         )
         streams[i].check(str(stream_path(root, i)))  # write_stream's check, before any write
     written = [write_stream(root, i, stream) for i, stream in streams.items()]
-    config.save(Path(root) / K.GAZE_DIR / "config.json")
+    config.save(Path(root) / constants.GAZE_DIR / "config.json")
     return written

@@ -18,7 +18,7 @@ import gymnasium as gym
 import numpy as np
 import pandas as pd
 
-from gazedrive import constants as K
+from gazedrive import constants
 from gazedrive.gaze.synth.config import SynthGazeConfig
 from gazedrive.gaze.synth.eye import draw_fixations, min_jerk, road_view
 from gazedrive.gaze.synth.road import KINDS, RoadView
@@ -125,7 +125,7 @@ class OnlineSyntheticGaze:
     def point(self, car: CarState, zoom: float, t: float) -> tuple[np.ndarray, str]:
         """Pixel (col, row) the eye is on at sim time ``t``, and the fixation kind."""
         pose = {"x": [car.x], "y": [car.y], "heading": [car.heading], "speed": [car.speed]}
-        table = pd.DataFrame({**pose, K.ZOOM: [zoom]})
+        table = pd.DataFrame({**pose, constants.ZOOM: [zoom]})
         view = road_view(table, self.track, self.camera, self.config)
         if self._fixation is None or t >= self._fixation[2]:
             self._draw(view, t)

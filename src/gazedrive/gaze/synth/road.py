@@ -16,7 +16,7 @@ import math
 import numpy as np
 import pandas as pd
 
-from gazedrive import constants as K
+from gazedrive import constants
 from gazedrive.sim.base import Camera
 from gazedrive.sim.env import ROAD_HALF_WIDTH
 
@@ -47,7 +47,7 @@ class RoadView:
     ) -> None:
         self.step = 1.0  # world units between grid points ahead of the car
         pose = table[["x", "y", "heading"]].to_numpy(np.float64)
-        zoom = table[K.ZOOM].to_numpy(np.float64) if K.ZOOM in table else None
+        zoom = table[constants.ZOOM].to_numpy(np.float64) if constants.ZOOM in table else None
         self.speed = table["speed"].to_numpy(np.float64)
         centre = _path_ahead(track[:, -2:], pose, max_lookahead, self.step)  # (T,K,2)
         tangent = np.gradient(centre, axis=1)

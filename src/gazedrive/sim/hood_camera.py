@@ -3,7 +3,7 @@
 The paper recorded "frames from the front facing hood camera of the car"; CarRacing renders a
 top-down chase view. :class:`HoodCamera` is a pinhole camera fixed to the car, looking along
 the car's heading, a little above the ground and pitched slightly down. It offers the same
-interface as :class:`gazedrive.sim.camera.TopDownCamera` (``project``, ``unproject``,
+interface as :class:`gazedrive.sim.top_camera.TopDownCamera` (``project``, ``unproject``,
 ``in_view``, ``hud_rows``), so the synthetic gaze model and the saliency stages work
 unchanged on hood frames. :mod:`gazedrive.sim.hood_render` draws the frames.
 
@@ -22,7 +22,7 @@ f = (W/2) / tan(hfov/2) (square pixels). As F → ∞ the row tends to cy − f�
 Pixel coordinates follow docs/FORMAT.md: pixel i spans [i, i + 1), so the frame's centre is
 (W/2, H/2) and ``floor`` of a coordinate is the pixel it falls in.
 
-Run ``python -m gazedrive.sim.hood --figure out.png`` for hood frames beside the top-down
+Run ``python -m gazedrive.sim.hood_camera --figure out.png`` for hood frames beside the top-down
 frames of the same moments.
 """
 
@@ -251,9 +251,9 @@ def comparison_figure(
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
-        prog="python -m gazedrive.sim.hood",
+        prog="python -m gazedrive.sim.hood_camera",
         description="Write a PNG of hood-camera frames beside CarRacing's top-down frames.",
-        epilog="example: python -m gazedrive.sim.hood --figure hood_vs_top.png --seed 3",
+        epilog="example: python -m gazedrive.sim.hood_camera --figure hood_vs_top.png --seed 3",
     )
     parser.add_argument("--figure", required=True, help="PNG file to write")
     parser.add_argument("--seed", type=int, default=0, help="track seed (default 0)")

@@ -1,7 +1,7 @@
 """The cameras a drive can be seen through, and the frames each one gives.
 
 ``top`` is CarRacing's own 96×96 chase view, rendered by the environment on every step (with
-its HUD). ``hood`` is the first-person pinhole camera of :mod:`gazedrive.sim.hood`, drawn
+its HUD). ``hood`` is the first-person pinhole camera of :mod:`gazedrive.sim.hood_camera`, drawn
 from the live Box2D world after each step at any square size, without a HUD. Recording
 (``collect``), closed-loop evaluation and ``drive --model`` all take their frames from
 :class:`CameraView`, so a driver is always evaluated through the camera it was trained on.
@@ -13,12 +13,12 @@ from dataclasses import asdict
 
 import numpy as np
 
-from gazedrive import constants as K
+from gazedrive import constants
 from gazedrive.data.info import DatasetInfo
 from gazedrive.sim.base import Camera
-from gazedrive.sim.camera import TopDownCamera
 from gazedrive.sim.env import CarRacingSimulator
-from gazedrive.sim.hood import HoodCamera, HoodRenderer
+from gazedrive.sim.hood_camera import HoodCamera, HoodRenderer
+from gazedrive.sim.top_camera import TopDownCamera
 
 
 def make_camera(camera: str, frame_size: int = 96) -> TopDownCamera | HoodCamera:
@@ -42,16 +42,18 @@ class CameraView:
     """Turns a simulator's state into the frame ``camera`` sees."""
 
     def __init__(self, camera: str = "top", frame_size: int = 96) -> None:
-        if camera not in K.CAMERAS:
-            raise ValueError(f"camera must be one of {', '.join(K.CAMERAS)}, got {camera!r}")
+        if camera not in constants.CAMERAS:
+            raise ValueError(
+                f"camera must be one of {', '.join(constants.CAMERAS)}, got {camera!r}"
+            )
         if camera == "top" and frame_size != 96:
             raise ValueError(
                 f"the top-down camera renders 96×96 only, got frame_size={frame_size}; "
                 "use the hood camera for other sizes"
             )
-        if not K.MIN_FRAME_SIZE <= frame_size <= K.MAX_FRAME_SIZE:
+        if not constants.MIN_FRAME_SIZE <= frame_size <= constants.MAX_FRAME_SIZE:
             raise ValueError(
-                f"frame_size must be between {K.MIN_FRAME_SIZE} and {K.MAX_FRAME_SIZE}, "
+                f"frame_size must be between {constants.MIN_FRAME_SIZE} and {constants.MAX_FRAME_SIZE}, "
                 f"got {frame_size}"
             )
         self.camera, self.frame_size = camera, frame_size
