@@ -11,7 +11,7 @@ import pytest
 import torch
 from safetensors.torch import load_file, save_file
 
-from fixtures.training import FIXTURE_HASH, salmaps_dataset
+from fixtures.training import salmaps_dataset, salmaps_hash
 from gazedrive.data import datasets
 from gazedrive.data.reader import DatasetReader
 from gazedrive.data.salmaps import SalmapsReader
@@ -126,7 +126,8 @@ def test_salmaps_reader_reads_the_documented_format(tiny_dataset, tmp_path_facto
     root = salmaps_dataset(tiny_dataset, tmp_path_factory)
     reader = DatasetReader(root)
     sal = SalmapsReader(root)
-    assert sal.hash == FIXTURE_HASH and sal.config["sigma_fraction"] == pytest.approx(20 / 227)
+    assert sal.hash == salmaps_hash(tiny_dataset, tmp_path_factory)
+    assert sal.config["sigma_frac"] == pytest.approx(20 / 227)
     ep = sal.load(0, frame_shape=(96, 96), length=150)
     assert ep.maps.dtype == np.float16 and ep.maps.shape == (150, 96, 96)
     fit, _ = datasets.split_episodes(reader)
@@ -143,6 +144,7 @@ def test_salmaps_reader_reads_the_documented_format(tiny_dataset, tmp_path_facto
 
 def test_salmaps_folder_choice_and_errors(tiny_dataset, tmp_path_factory):
     root = salmaps_dataset(tiny_dataset, tmp_path_factory)
+    made = salmaps_hash(tiny_dataset, tmp_path_factory)
     other = root / "salmaps" / "abc123"
     other.mkdir(exist_ok=True)
     try:
@@ -150,13 +152,13 @@ def test_salmaps_folder_choice_and_errors(tiny_dataset, tmp_path_factory):
         later = time.time() + 5
         os.utime(other / "config.json", (later, later))
         assert SalmapsReader(root).hash == "abc123"  # the newest, when no hash is given
-        assert SalmapsReader(root, "fixt").hash == FIXTURE_HASH  # a unique prefix
+        assert SalmapsReader(root, made[:5]).hash == made  # a unique prefix
         with pytest.raises(GazedriveError, match="no salmaps folder matches 'zzz'"):
             SalmapsReader(root, "zzz")
         np.savez(other / "ep_000000.npz", maps=np.zeros((150, 96, 96), np.float16))
         with pytest.raises(GazedriveError, match=r"ep_000000\.npz: missing array\(s\) gaze"):
             SalmapsReader(root, "abc").load(0)
-        good = dict(np.load(root / "salmaps" / FIXTURE_HASH / "ep_000000.npz"))
+        good = dict(np.load(root / "salmaps" / made / "ep_000000.npz"))
         np.savez(other / "ep_000000.npz", **{**good, "maps": good["maps"][:, :48]})
         with pytest.raises(GazedriveError, match="frame resolution"):
             SalmapsReader(root, "abc").load(0, frame_shape=(96, 96), length=150)

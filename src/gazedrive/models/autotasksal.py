@@ -31,8 +31,8 @@ import torch.nn.functional as F
 from torch import nn
 
 from gazedrive.config import StageConfig
+from gazedrive.models import losses as loss_functions
 from gazedrive.models.driver import Driver
-from gazedrive.models.losses import action_mse, attention_loss, kept_fraction
 
 INITIAL_LOGIT = 2.0
 
@@ -118,13 +118,13 @@ class AutoTaskSal(nn.Module):
         the ``visible_rows`` top rows (the HUD rows are zero in every input)."""
         attention, predicted = self(x, speed)
         attention = attention.float()
-        loss1 = attention_loss(attention, loss1_kind, reduction)
-        loss2 = action_mse(predicted, actions, reduction)
+        loss1 = loss_functions.attention_loss(attention, loss1_kind, reduction)
+        loss2 = loss_functions.action_mse(predicted, actions, reduction)
         return {
             "loss": lambda1 * loss1 + lambda2 * loss2,
             "loss1": loss1,
             "loss2": loss2,
-            "kept": kept_fraction(
+            "kept": loss_functions.kept_fraction(
                 attention.detach(), visible_rows=visible_rows, reduction=reduction
             ),
         }
