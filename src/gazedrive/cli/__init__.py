@@ -146,6 +146,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     # A verb that writes a folder names it (`writes`): one writer per folder (gazedrive.locks).
     writes = getattr(args, "writes", None)
     folder = writes(args) if writes is not None else None
+    if os.environ.get("RANK", "0") != "0":
+        folder = None  # torchrun's other ranks: rank 0 writes the run and holds its lock
     try:
         with sigterm_as_interrupt(), FolderLock(folder) if folder else contextlib.nullcontext():
             return int(args.func(args) or 0)
