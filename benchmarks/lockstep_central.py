@@ -3,7 +3,7 @@ runs in the calling process once per step on the frames of all tracks.
 
 Evaluation and DAgger use :func:`gazedrive.sim.lockstep.run_groups` instead (the policy
 batched inside each worker: no process waits for another). This path stays, outside the
-package, as the reference the grouped one is tested against (tests/test_closed_loop.py) and
+package, as the reference the grouped one is tested against (tests/eval/test_closed_loop.py) and
 as the middle line of ``benchmarks/closed_loop.py``.
 """
 

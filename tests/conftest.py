@@ -14,6 +14,7 @@ from gazedrive.data.reader import DatasetReader
 
 @pytest.fixture(scope="session")
 def tiny_dataset(tmp_path_factory) -> DatasetReader:
-    """5 episodes × 150 frames (episode 4 is the test split). Treat as read-only; copy it
-    (shutil.copytree) before writing gaze, sync or saliency outputs into it."""
+    """5 episodes × 150 frames (episode 4 is the test split). Treat as read-only: a test that
+    writes gaze, sync or saliency outputs into it writes into ``copy_dataset(tiny_dataset,
+    tmp_path / "ds")`` (tests/fixtures/datasets.py) instead."""
     return make_dataset(tmp_path_factory.mktemp("tiny") / "ds")

@@ -7,7 +7,7 @@ layers (or its own package), never sideways into another package of its own laye
 modules may import each other round a circle. The package root ``gazedrive/__init__.py`` is
 special: it names modules only by string (its Gymnasium entry points), imports none, and every
 module may import it (``from gazedrive import __version__``). That ``import gazedrive`` stays
-light (no torch, no gymnasium) is checked in a fresh interpreter by tests/test_gym_env.py.
+light (no torch, no gymnasium) is checked in a fresh interpreter by tests/sim/test_gym_env.py.
 """
 
 from __future__ import annotations

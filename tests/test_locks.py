@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+from fixtures.datasets import copy_dataset
 from gazedrive.cli import main
 from gazedrive.data.reader import DatasetReader
 from gazedrive.locks import FolderLock, lock_path
@@ -42,8 +43,7 @@ def kill(process: subprocess.Popen) -> None:
 def test_a_second_writer_is_refused_naming_the_holder_and_a_dead_ones_lock_is_taken(
     tiny_dataset, tmp_path, capsys
 ):
-    root = tmp_path / "ds"
-    shutil.copytree(tiny_dataset.root, root)
+    root = copy_dataset(tiny_dataset, tmp_path / "ds")
     holder = hold(root)
     try:
         assert main(["gaze", "synth", str(root), "--no-progress"]) == 2

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import json
-import shutil
 
 import numpy as np
 import pandas as pd
 import pytest
 
+from fixtures.datasets import copy_dataset
 from gazedrive.errors import GazedriveError
 from gazedrive.gaze.stream import GazeStream, write_stream
 from gazedrive.gaze.sync.clock import fit_clock
@@ -103,8 +103,7 @@ def test_markers_that_do_not_agree_are_refused():
 
 
 def test_sync_dataset_writes_the_format(tiny_dataset, tmp_path):
-    root = tmp_path / "ds"
-    shutil.copytree(tiny_dataset.root, root)
+    root = copy_dataset(tiny_dataset, tmp_path / "ds")
     times = tiny_dataset.load_table(1)["timestamp"].to_numpy()
     # Episode 1: gaze fixed at (30.5, 40.5) on a clock 1000 s ahead, sampled at 60 Hz.
     t = 1000 + np.arange(-0.1, times[-1] + 0.1, 1 / 60)

@@ -1,5 +1,5 @@
 """Human driving with the mouse as gaze, headless: real pygame events posted into the loop.
-tests/test_drive_human_x11.py drives the CLI in a real X window."""
+tests/cli/test_drive_human_x11.py drives the CLI in a real X window."""
 
 from __future__ import annotations
 

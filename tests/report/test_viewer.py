@@ -27,7 +27,7 @@ from gazedrive.gaze.sync.dataset import latest_sync, load_sync
 from gazedrive.report.build import build_report
 
 CHROMIUM = Path("/usr/bin/chromium")
-FIGURES = Path(__file__).resolve().parents[1] / "docs" / "figures"
+FIGURES = Path(__file__).resolve().parents[2] / "docs" / "figures"
 needs_chromium = pytest.mark.skipif(
     not CHROMIUM.exists(),
     reason="needs /usr/bin/chromium: apt-get install -y --no-install-recommends chromium",

@@ -2,7 +2,7 @@
 as a valid stream or stops with a GazedriveError, never another exception or garbage.
 
 The default run draws a few hundred examples per property; the ``slow`` variants draw
-10,000 (``pytest -m slow tests/test_prop_stream.py``).
+10,000 (``pytest -m slow tests/gaze/test_stream_properties.py``).
 """
 
 from __future__ import annotations

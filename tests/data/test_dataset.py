@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import json
-import shutil
 
 import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 
+from fixtures.datasets import copy_dataset
 from gazedrive import constants
 from gazedrive.data.episode import Episode, split_for_episode
 from gazedrive.data.info import DatasetInfo, write_info
@@ -108,8 +108,7 @@ def test_split_is_by_episode():
 
 
 def test_corrupt_files_give_clear_errors(tiny_dataset, tmp_path):
-    root = tmp_path / "ds"
-    shutil.copytree(tiny_dataset.root, root)
+    root = copy_dataset(tiny_dataset, tmp_path / "ds")
     (root / "frames" / "ep_000001.npz").write_bytes(b"not a zip")
     reader = DatasetReader(root)
     with pytest.raises(GazedriveError, match=r"ep_000001\.npz: corrupt frames file"):
@@ -125,8 +124,7 @@ def test_corrupt_files_give_clear_errors(tiny_dataset, tmp_path):
 
 
 def test_missing_columns_and_wrong_versions(tmp_path, tiny_dataset):
-    root = tmp_path / "ds"
-    shutil.copytree(tiny_dataset.root, root)
+    root = copy_dataset(tiny_dataset, tmp_path / "ds")
     path = root / "data" / "ep_000000.parquet"
     table = pq.read_table(path).drop(["steer"])
     pq.write_table(table, path)

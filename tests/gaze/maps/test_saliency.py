@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import math
 import os
-import shutil
 import zipfile
 
 import numpy as np
 import pytest
 
+from fixtures.datasets import copy_dataset
 from gazedrive.cli import main
 from gazedrive.data.salmaps import SalmapsReader
 from gazedrive.errors import GazedriveError
@@ -132,8 +132,7 @@ def test_damaged_salmaps_stop_training_with_one_line_naming_the_file(
 ):
     """Maps written by the salmaps stage, their compressed bytes damaged: numpy raises
     zlib.error as it reads them, which reaches training as the reader's one-line error."""
-    root = tmp_path / "ds"
-    shutil.copytree(tiny_dataset.root, root)
+    root = copy_dataset(tiny_dataset, tmp_path / "ds")
     assert main(["gaze", "synth", str(root), "--no-progress"]) == 0
     assert main(["sync", str(root), "--no-progress"]) == 0
     assert main(["salmaps", str(root), "--no-progress"]) == 0

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
 import sys
 
 import pytest
 
+from fixtures.datasets import copy_dataset
 from gazedrive.cli import main
 
 
@@ -234,8 +234,7 @@ def test_evaluate_and_report_say_what_they_were_handed_instead_of_a_reproduction
 def test_info_says_what_it_sees_damaged_and_points_to_check(
     tiny_dataset, tmp_path, capsys, damage, seen
 ):
-    root = tmp_path / "ds"
-    shutil.copytree(tiny_dataset.root, root)
+    root = copy_dataset(tiny_dataset, tmp_path / "ds")
     if damage == "gaze":
         assert main(["gaze", "synth", str(root), "--no-progress"]) == 0
     assert main(["info", str(root)]) == 0

@@ -5,11 +5,11 @@ from __future__ import annotations
 import importlib.util
 import json
 import math
-import shutil
 
 import numpy as np
 import pytest
 
+from fixtures.datasets import copy_dataset
 from gazedrive.errors import GazedriveError
 from gazedrive.gaze.formats.screen import fit_rect
 from gazedrive.gaze.live.tobii import TobiiRecorder, load_sdk, record_tobii
@@ -93,8 +93,7 @@ def test_no_samples_and_missing_sdk_are_clear_errors():
 
 def test_record_tobii_plays_an_episode_and_its_gaze_syncs(tiny_dataset, tmp_path):
     pygame = pytest.importorskip("pygame")
-    root = tmp_path / "ds"
-    shutil.copytree(tiny_dataset.root, root)
+    root = copy_dataset(tiny_dataset, tmp_path / "ds")
     pygame.display.init()
     screen = pygame.display.set_mode((1280, 800))  # SDL dummy driver (tests/conftest.py)
     assert fit_rect((96, 96), (1280, 800)) == (256, 16, 768, 768)  # 8x, centred

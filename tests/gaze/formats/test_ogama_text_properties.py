@@ -2,7 +2,7 @@
 a GazedriveError, never another exception; N4/N2 numbers in en-US and de-DE round-trip.
 
 The default run draws a few hundred examples per property; the ``slow`` variants draw
-10,000 (``pytest -m slow tests/test_prop_ogama.py``).
+10,000 (``pytest -m slow tests/gaze/formats/test_ogama_text_properties.py``).
 """
 
 from __future__ import annotations

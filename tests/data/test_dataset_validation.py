@@ -21,6 +21,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from fixtures.datasets import copy_dataset
 from gazedrive import constants
 from gazedrive.cli import main
 from gazedrive.data.checks import ACTION_RANGES, ACTION_TOLERANCE
@@ -35,8 +36,7 @@ from gazedrive.sim.collect import CollectConfig, collect
 
 @pytest.fixture
 def ds(tiny_dataset, tmp_path) -> Path:
-    root = tmp_path / "ds"
-    shutil.copytree(tiny_dataset.root, root)
+    root = copy_dataset(tiny_dataset, tmp_path / "ds")
     return root
 
 
@@ -303,8 +303,7 @@ def test_check_reports_a_stale_index_and_bad_info(ds, capsys):
 
 
 def test_check_gaze_sync_salmaps(tiny_dataset, tmp_path, capsys):
-    root = tmp_path / "ds"
-    shutil.copytree(tiny_dataset.root, root)
+    root = copy_dataset(tiny_dataset, tmp_path / "ds")
     for i in (1, 2, 3, 4):  # one episode keeps the test quick
         data_file(root, i).unlink()
         frames_file(root, i).unlink()

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from fixtures.datasets import copy_dataset
 from fixtures.ogama import (
     COLUMNS,
     GAZE_FRAME,
@@ -51,8 +52,7 @@ def test_tab_and_semicolon_exports_give_the_same_stream(tmp_path):
 
 
 def _roundtrip(tiny_dataset, tmp_path, source: Path) -> Path:
-    root = tmp_path / "ds"
-    shutil.copytree(tiny_dataset.root, root)
+    root = copy_dataset(tiny_dataset, tmp_path / "ds")
     written = import_ogama(source, root, OgamaImportConfig(frame_rect=RECT, episode_map={1: 2}))
     assert list(written) == [2]
     sync = SyncConfig()
@@ -133,8 +133,7 @@ def set_field(lines: list[str], index: int, column: str, value: str) -> None:
 def test_malformed_text_names_file_and_line_and_writes_nothing(
     tiny_dataset, tmp_path, edit, message
 ):
-    root = tmp_path / "ds"
-    shutil.copytree(tiny_dataset.root, root)
+    root = copy_dataset(tiny_dataset, tmp_path / "ds")
     path = _malformed(tmp_path, edit)
     with pytest.raises(GazedriveError, match=message):
         import_ogama(path, root, CONFIG)
@@ -142,8 +141,7 @@ def test_malformed_text_names_file_and_line_and_writes_nothing(
 
 
 def test_empty_file_and_missing_markers_and_subjects(tiny_dataset, tmp_path):
-    root = tmp_path / "ds"
-    shutil.copytree(tiny_dataset.root, root)
+    root = copy_dataset(tiny_dataset, tmp_path / "ds")
     empty = tmp_path / "empty.txt"
     empty.write_text("# only a comment\n\n")
     with pytest.raises(GazedriveError, match=r"empty\.txt: empty file"):
@@ -168,8 +166,7 @@ def test_empty_file_and_missing_markers_and_subjects(tiny_dataset, tmp_path):
 
 
 def test_database_without_the_subject_table_or_with_text_in_numbers(tiny_dataset, tmp_path):
-    root = tmp_path / "ds"
-    shutil.copytree(tiny_dataset.root, root)
+    root = copy_dataset(tiny_dataset, tmp_path / "ds")
     db = write_db(tmp_path / "p.db", [trial_data()], subject="P02", table="SomeoneRawdata")
     with pytest.raises(
         GazedriveError,
@@ -342,8 +339,7 @@ def test_database_text_fields_stored_as_blobs_or_numbers_are_read_as_text(tmp_pa
 
 
 def test_two_trials_mapped_to_one_episode_are_refused(tiny_dataset, tmp_path, capsys):
-    root = tmp_path / "ds"
-    shutil.copytree(tiny_dataset.root, root)
+    root = copy_dataset(tiny_dataset, tmp_path / "ds")
     export = write_text(tmp_path / "s.txt", [trial_data(1), trial_data(2)])
     rect = ",".join(f"{v:g}" for v in RECT)
     argv = ["gaze", "import-ogama", str(export), "--episodes", str(root), "--frame-rect", rect]
@@ -359,8 +355,7 @@ def test_two_trials_mapped_to_one_episode_are_refused(tiny_dataset, tmp_path, ca
 
 
 def test_an_empty_project_database_says_it_holds_no_recordings(tiny_dataset, tmp_path):
-    root = tmp_path / "ds"
-    shutil.copytree(tiny_dataset.root, root)
+    root = copy_dataset(tiny_dataset, tmp_path / "ds")
     empty = tmp_path / "og_empty.db"
     shutil.copyfile(TEMPLATE, empty)  # OGAMA's own template: nobody recorded yet
     for subject in ("", "P01"):

@@ -2,7 +2,7 @@
 values written into any column (NULLs, blobs, text, huge or infinite numbers), rows deleted
 or tables dropped, reads as valid recordings or stops with a GazedriveError.
 
-A few hundred examples by default; 10,000 with ``pytest -m slow tests/test_prop_ogama_db.py``.
+A few hundred examples by default; 10,000 with ``pytest -m slow tests/gaze/formats/test_ogama_database_properties.py``.
 """
 
 from __future__ import annotations

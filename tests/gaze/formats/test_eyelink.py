@@ -3,7 +3,6 @@ through import, sync and saliency maps; malformed files stop with one line namin
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +10,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from fixtures.datasets import copy_dataset
 from fixtures.properties import check_damaged, read_or_refused, stream_or_refused
 from gazedrive.cli import main
 from gazedrive.data.reader import DatasetReader
@@ -131,8 +131,7 @@ def test_binocular_eyes_offsets_and_2000_hz(tmp_path):
 
 
 def _dataset(tiny_dataset, tmp_path) -> Path:
-    root = tmp_path / "ds"
-    shutil.copytree(tiny_dataset.root, root)
+    root = copy_dataset(tiny_dataset, tmp_path / "ds")
     return root
 
 

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import shutil
-
 import numpy as np
 import pandas as pd
 import pytest
 
+from fixtures.datasets import copy_dataset
 from gazedrive.data.info import DatasetInfo
 from gazedrive.errors import GazedriveError
 from gazedrive.gaze.stream import read_stream
@@ -206,8 +205,7 @@ def test_gaze_on_hood_frames_lands_on_the_road(tmp_path):
 
 
 def test_synth_dataset_writes_real_streams_and_refuses_to_overwrite(tiny_dataset, tmp_path):
-    root = tmp_path / "ds"
-    shutil.copytree(tiny_dataset.root, root)
+    root = copy_dataset(tiny_dataset, tmp_path / "ds")
     paths = synth_dataset(root, CONFIG, episodes=[0, 3], progress=False)
     assert [p.name for p in paths] == ["ep_000000.parquet", "ep_000003.parquet"]
     stream = read_stream(root, 3)
@@ -220,8 +218,7 @@ def test_synth_dataset_writes_real_streams_and_refuses_to_overwrite(tiny_dataset
 
 
 def test_synth_dataset_writes_nothing_when_an_episode_fails(tiny_dataset, tmp_path):
-    root = tmp_path / "ds"
-    shutil.copytree(tiny_dataset.root, root)
+    root = copy_dataset(tiny_dataset, tmp_path / "ds")
     data = root / "data" / "ep_000001.parquet"
     good = data.read_bytes()
     data.write_bytes(good[: len(good) // 2])  # episode 1 cut short: read after episode 0
@@ -234,8 +231,7 @@ def test_synth_dataset_writes_nothing_when_an_episode_fails(tiny_dataset, tmp_pa
 
 
 def test_an_episode_named_twice_is_synthesised_once(tiny_dataset, tmp_path):
-    root = tmp_path / "ds"
-    shutil.copytree(tiny_dataset.root, root)
+    root = copy_dataset(tiny_dataset, tmp_path / "ds")
     paths = synth_dataset(root, CONFIG, episodes=[3, 0, 3, 0], progress=False)
     assert [p.name for p in paths] == ["ep_000003.parquet", "ep_000000.parquet"]
     assert sorted(p.name for p in (root / "gaze").glob("*.parquet")) == [

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import shutil
-
 import numpy as np
 import pytest
 
+from fixtures.datasets import copy_dataset
 from fixtures.ogama import RECT, trial_data, write_text
 from gazedrive.cli import build_parser, main
 from gazedrive.data.salmaps import SalmapsReader
@@ -14,8 +13,7 @@ from gazedrive.gaze.stream import stream_episodes
 
 
 def test_synth_sync_salmaps_on_collected_data(tiny_dataset, tmp_path, capsys):
-    root = tmp_path / "ds"
-    shutil.copytree(tiny_dataset.root, root)
+    root = copy_dataset(tiny_dataset, tmp_path / "ds")
     assert main(["gaze", "synth", str(root), "--no-progress"]) == 0
     assert stream_episodes(root) == tiny_dataset.episode_indices()
     assert main(["sync", str(root), "--no-progress"]) == 0
@@ -56,8 +54,7 @@ def test_synth_sync_salmaps_on_collected_data(tiny_dataset, tmp_path, capsys):
 
 
 def test_import_ogama_verb(tiny_dataset, tmp_path, capsys):
-    root = tmp_path / "ds"
-    shutil.copytree(tiny_dataset.root, root)
+    root = copy_dataset(tiny_dataset, tmp_path / "ds")
     export = write_text(tmp_path / "export.txt", [trial_data(1), trial_data(2)], sep=";")
     rect = ",".join(f"{v:g}" for v in RECT)
     argv = [
@@ -132,8 +129,7 @@ def test_a_map_key_given_twice_or_malformed_is_refused_before_reading(
 
 
 def test_synth_refuses_to_mix_settings_under_one_gaze_config(tiny_dataset, tmp_path, capsys):
-    root = tmp_path / "ds"
-    shutil.copytree(tiny_dataset.root, root)
+    root = copy_dataset(tiny_dataset, tmp_path / "ds")
     assert main(["gaze", "synth", str(root), "--episodes", "0,4", "--no-progress"]) == 0
     config = (root / "gaze" / "config.json").read_text()
     # Other settings for episode 1 would leave config.json describing only some streams.

@@ -4,7 +4,6 @@ import, sync and saliency maps; malformed exports stop with one line naming file
 from __future__ import annotations
 
 import re
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +11,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from fixtures.datasets import copy_dataset
 from fixtures.properties import check_damaged, read_or_refused, stream_or_refused
 from gazedrive.cli import main
 from gazedrive.errors import GazedriveError
@@ -153,8 +153,7 @@ def test_bom_utf16_decimal_comma_and_ms_give_the_same_samples(tmp_path, encoding
 
 
 def _dataset(tiny_dataset, tmp_path) -> Path:
-    root = tmp_path / "ds"
-    shutil.copytree(tiny_dataset.root, root)
+    root = copy_dataset(tiny_dataset, tmp_path / "ds")
     return root
 
 
