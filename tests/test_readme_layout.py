@@ -9,6 +9,7 @@ here; ``python tests/test_readme_layout.py --write`` rewrites the section from t
 from __future__ import annotations
 
 import ast
+import re
 import sys
 from pathlib import Path
 
@@ -18,6 +19,8 @@ sys.path.insert(0, str(ROOT / "tests"))
 from test_layers import LAYERS, SRC  # noqa: E402  (the one list of layers)
 
 README = ROOT / "README.md"
+# A sentence ends at ". " before a capital, but not in "eq. 1", "Fig. 4" or "START ... END".
+SENTENCE_END = re.compile(r"(?<!\beq)(?<!\bFig)(?<!\.\.)\.\s+(?=[A-Z`])")
 BEGIN = "<!-- layout:begin: made by `python tests/test_readme_layout.py --write` -->"
 END = "<!-- layout:end -->"
 
@@ -27,7 +30,7 @@ def summary(path: Path) -> str:
     doc = (ast.get_docstring(ast.parse(path.read_text(encoding="utf-8"))) or "").strip()
     assert doc, f"{path.relative_to(ROOT)}: no docstring saying what the module is for"
     paragraph = " ".join(line.strip() for line in doc.split("\n\n")[0].splitlines())
-    return paragraph.split(". ")[0].rstrip(".:")
+    return SENTENCE_END.split(paragraph)[0].rstrip(".:")
 
 
 def package_lines(folder: Path, depth: int) -> list[str]:
@@ -59,14 +62,14 @@ def layout_section() -> str:
                 lines.append(f"| {layer} | `{name}/` | {summary(folder / '__init__.py')} |")
             else:
                 lines.append(f"| {layer} | `{name}.py` | {summary(module)} |")
-    lines += ["", "What each module is for:", ""]
+    lines += ["", "<details><summary>What each module is for</summary>", ""]
     for _layer, names in LAYERS:
         for name in names:
             folder = SRC / name
             if folder.is_dir():
                 lines.append(f"- `{name}/`")
                 lines += package_lines(folder, 1)
-    lines += ["", END]
+    lines += ["", "</details>", "", END]
     return "\n".join(lines)
 
 
