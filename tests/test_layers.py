@@ -23,10 +23,8 @@ SRC = Path(__file__).resolve().parents[1] / "src" / PACKAGE
 # The layer order, lowest first, written down once: each name is a top-level module or
 # package of gazedrive; a top-level module missing here fails the test until it is listed.
 LAYERS: tuple[tuple[int, tuple[str, ...]], ...] = (
-    (
-        0,
-        ("errors", "constants", "machine", "io", "locks", "config", "parallel"),
-    ),  # ordered within the layer
+    # Layer 0 is ordered: each module imports only those before it.
+    (0, ("errors", "constants", "machine", "io", "locks", "config", "parallel", "policy_factory")),
     (1, ("data",)),
     (2, ("sim", "models")),
     (3, ("gaze",)),

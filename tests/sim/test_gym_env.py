@@ -20,10 +20,11 @@ from gazedrive.data.frames import mask_hud
 from gazedrive.gaze.synth.episodes import SynthGazeConfig, synthesize
 from gazedrive.gaze.synth.online import make_env
 from gazedrive.gaze.synth.road import KINDS
+from gazedrive.policy_factory import PolicyFactory
 from gazedrive.sim.base import CarState
 from gazedrive.sim.collect import CollectConfig, record_episode
 from gazedrive.sim.gym_env import CarRacingCameraEnv
-from gazedrive.sim.lockstep import DriveGroup, DriveSpec, PolicyFactory, run_groups
+from gazedrive.sim.lockstep import DriveGroup, DriveSpec, run_groups
 from gazedrive.sim.oracle import OracleParams, PurePursuitOracle
 from gazedrive.sim.top_camera import TopDownCamera
 

@@ -20,10 +20,11 @@ from typing import Protocol
 
 import numpy as np
 
+from gazedrive.policy_factory import PolicyFactory
 from gazedrive.sim.cameras import CameraView
 from gazedrive.sim.drive import DriveResult, DriveSpec, Score, distance_to_centre_line
 from gazedrive.sim.env import CarRacingSimulator
-from gazedrive.sim.lockstep import PolicyFactory, run_groups, summarise
+from gazedrive.sim.lockstep import run_groups, summarise
 from gazedrive.sim.oracle import PurePursuitOracle
 
 HELD_OUT_SEED_BASE = 900_000  # far from any collect seed (seed·10000 + i for seed < 90)

@@ -25,7 +25,7 @@ within the purpose's tolerance:
 - ``interactive``: :data:`APPROX_TOLERANCE`, int8 allowed.
 
 :class:`BackendPolicy` is the closed-loop policy factory (a
-:class:`gazedrive.parallel.PolicyFactory`, like ``RunPolicy``) that
+:class:`gazedrive.policy_factory.PolicyFactory`, like ``RunPolicy``) that
 ``sim.lockstep.run_groups`` calls in each worker. ONNX graphs are kept in ``RUN/backend/``.
 """
 
@@ -49,7 +49,7 @@ from gazedrive.models.backend_frames import sample_frames
 from gazedrive.models.io import ATTENTION_FILE, WEIGHTS_FILE
 from gazedrive.models.pipeline import Pipeline
 from gazedrive.models.run_info import CONFIG_FILE, RunInfo
-from gazedrive.parallel import PolicyFactory
+from gazedrive.policy_factory import PolicyFactory
 
 INT8 = frozenset({"int8", "onnx_int8"})  # change actions: never used for evaluation
 CLOSED_LOOP_BATCH = 5  # = sim.lockstep.GROUP_SIZE (models may not import sim; a test checks)

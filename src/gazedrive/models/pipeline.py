@@ -52,7 +52,7 @@ from gazedrive.models.attention import attention_map as _attention_map
 from gazedrive.models.driver import Driver
 from gazedrive.models.io import ATTENTION_FILE, WEIGHTS_FILE, load_model
 from gazedrive.models.run_info import RunInfo
-from gazedrive.parallel import PolicyFactory
+from gazedrive.policy_factory import PolicyFactory
 
 ACTION_LOW = (-1.0, 0.0, 0.0)
 ACTION_HIGH = (1.0, 1.0, 1.0)
@@ -267,7 +267,7 @@ def maps_batch(maps: np.ndarray | None, n: int, needed: bool) -> torch.Tensor | 
 
 
 class RunPolicy(PolicyFactory):
-    """A driver run as a closed-loop policy factory (:class:`gazedrive.parallel.PolicyFactory`):
+    """A driver run as a closed-loop policy factory (:class:`gazedrive.policy_factory.PolicyFactory`):
     each worker process calls it once and gets ``Pipeline.act`` (frames, speeds → actions),
     on one thread. Which factory drives a run is :func:`gazedrive.train.policy.policy_for`'s
     choice; this one refuses a perfect-gaze driver, whose maps it cannot make."""

@@ -7,7 +7,7 @@ One track at a time runs a batch-1 network 1000 times per track; a group batches
 worker ever waits for another. (``benchmarks/lockstep_central.py`` keeps the variant whose
 policy runs in the calling process, as a tested reference.)
 
-A policy comes as a :class:`gazedrive.parallel.PolicyFactory`, which each worker calls once;
+A policy comes as a :class:`gazedrive.policy_factory.PolicyFactory`, which each worker calls once;
 its ``history``, ``takes_gaze`` and ``make_env`` say what the drives give the policy and
 through which env (the contract is written there, once).
 
@@ -35,7 +35,8 @@ from dataclasses import asdict
 import numpy as np
 from tqdm import tqdm
 
-from gazedrive.parallel import Executor, PolicyFactory, require_folder
+from gazedrive.parallel import Executor, require_folder
+from gazedrive.policy_factory import PolicyFactory
 from gazedrive.sim.drive import Drive, DriveSpec, EnvFactory
 from gazedrive.sim.oracle import OracleParams
 
@@ -186,7 +187,7 @@ def run_groups(
     no process waits for another and no frame crosses a pipe; the groups are the same
     whatever ``workers`` is, so the results are too. ``history`` (K, stride) overrides the
     factory's frame history and ``make_env`` its env factory (default: the factory's own,
-    :class:`gazedrive.parallel.PolicyFactory`; the oracle: one frame, the bare camera env).
+    :class:`gazedrive.policy_factory.PolicyFactory`; the oracle: one frame, the bare camera env).
     ``ray`` (auto, an address or local) runs the groups as tasks on a Ray
     cluster instead of ``workers`` processes (:class:`gazedrive.parallel.Executor`): the
     same groups, so the same results.

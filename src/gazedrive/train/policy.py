@@ -1,7 +1,7 @@
 """Which policy drives a trained driver run in closed loop: :func:`policy_for`, the one
 chooser of evaluation, the fusion study, DAgger and ``drive --model``.
 
-A run drives through one of three :class:`gazedrive.parallel.PolicyFactory` classes:
+A run drives through one of three :class:`gazedrive.policy_factory.PolicyFactory` classes:
 
 - :class:`gazedrive.models.pipeline.RunPolicy`: the run's ``Pipeline`` in torch fp32, the
   reference;
@@ -34,7 +34,7 @@ from gazedrive.models.attention import TRAINING_ONLY_FUSIONS
 from gazedrive.models.backend import BackendPolicy, check_exact_backend
 from gazedrive.models.pipeline import Pipeline, RunPolicy
 from gazedrive.models.run_info import RunInfo
-from gazedrive.parallel import PolicyFactory
+from gazedrive.policy_factory import PolicyFactory
 
 MODEL_SIZE = 96  # the models' input resolution; the maps are resampled to it
 
