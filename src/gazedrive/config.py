@@ -85,12 +85,12 @@ def check_fields(config: Any) -> None:
     """Raise ValueError unless every field of the dataclass ``config`` lies within its
     metadata's bounds: ``choices`` (each item, for a sequence), ``positive`` and ``range``
     (each number, in the option's unit: × ``scale``). The message starts with the field's
-    name, which the command line turns into the option typed. None, and a field's own
-    default, pass as they are: they stand for a value resolved at run time (``threads`` 0:
-    torch's count)."""
+    name, which the command line turns into the option typed. None, and the value a field's
+    metadata names ``unset``, pass as they are: they stand for a value resolved at run time
+    (``threads`` 0: torch's count)."""
     for f in dataclasses.fields(config):
         value, meta = getattr(config, f.name), f.metadata
-        if value is None or _is_default(f, value):
+        if value is None or ("unset" in meta and value == meta["unset"]):
             continue
         for item in value if isinstance(value, tuple | list) else (value,):
             choices = meta.get("choices")
@@ -140,19 +140,6 @@ def bounds_text(bounds: tuple[float | None, float | None] | None, whole: bool) -
     if low is not None:
         return f"{what} ≥ {low:g}"
     return f"{what} ≤ {high:g}" if high is not None else what
-
-
-def _is_default(f: dataclasses.Field, value: Any) -> bool:
-    if f.default is not dataclasses.MISSING:
-        default = f.default
-    elif f.default_factory is not dataclasses.MISSING:
-        default = f.default_factory()
-    else:
-        return False
-    try:
-        return bool(value == default) and type(value) is type(default)
-    except (TypeError, ValueError):  # an array, say: no single truth value
-        return False
 
 
 def _hashable(value: Any) -> bool:

@@ -174,6 +174,7 @@ class TrainOptions(StageConfig):
         metadata={
             "help": "torch threads; the run saves the count used",
             "positive": True,
+            "unset": 0,  # the default: not given, torch's own count (resolved at run time)
             "default_text": "torch's; torchrun sets 1",
         },
     )
