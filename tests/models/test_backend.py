@@ -16,7 +16,7 @@ from gazedrive.data.frames import history_index
 from gazedrive.eval.closed_loop import held_out_seeds
 from gazedrive.io import read_json, write_json
 from gazedrive.models import backend as backends
-from gazedrive.models.backend_frames import SAMPLES
+from gazedrive.models.backend import SAMPLES
 from gazedrive.models.io import WEIGHTS_FILE, load_extra, load_model, save_model
 from gazedrive.models.pipeline import Pipeline, RunPolicy
 from gazedrive.sim.lockstep import GROUP_SIZE, DriveSpec, run_groups
