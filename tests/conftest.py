@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import os
+import tempfile
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+# Machine timings (--precision auto's) go to a cache of this test session, not the user's.
+os.environ.setdefault("GAZEDRIVE_CACHE_DIR", tempfile.mkdtemp(prefix="gazedrive-test-cache-"))
 
 import pytest
 

@@ -49,6 +49,7 @@ from gazedrive.train.checkpoint import (
 from gazedrive.train.config import TrainConfig, absolute_paths
 from gazedrive.train.distributed import DistContext
 from gazedrive.train.options import TrainOptions
+from gazedrive.train.precision import precision_record
 from gazedrive.train.schedules import ComputeCopy, make_optimizer
 from gazedrive.train.tasks import Task, make_task
 
@@ -292,7 +293,10 @@ def run_description(config: TrainConfig, task: Task) -> dict[str, Any]:
         "fit_samples": datasets.data_size(task.fit_data),
         "val_samples": datasets.data_size(task.val_data),
         "versions": {"gazedrive": __version__, "torch": torch.__version__},
-        # What decided --precision auto (bf16 only with native bf16), and where it ran.
+        # What decided --precision auto (gazedrive.train.precision), and where it ran.
+        "precision_choice": precision_record(
+            config.task, "cuda" if torch.cuda.is_available() else "cpu"
+        ),
         "cpu": {"name": machine.cpu_name(), **machine.cpu_features()},
     }
 
