@@ -35,6 +35,28 @@ class Block:
     counts: dict[str, int] = field(default_factory=dict)
     trial: str = ""
     screen: tuple[int, int] | None = None
+    origin: str = ""  # where it begins, for messages: "line N" in an ASC file by default
+
+
+def split_offset(body: str) -> tuple[float, str]:
+    """A message's ``[<offset>] <text>``: the offset in ms (0 without one) and the text; the
+    event happened ``offset`` ms before the message's time (Data Viewer's convention)."""
+    first, _, rest = body.partition(" ")
+    if _INTEGER.fullmatch(first) and rest.strip():
+        return float(first), rest.strip()
+    return 0.0, body
+
+
+def screen_of(words: list[str]) -> tuple[int, int]:
+    """The screen size a ``GAZE_COORDS`` / ``DISPLAY_COORDS <left> <top> <right> <bottom>``
+    message gives; ValueError (the reason) when it gives none."""
+    if len(words) < 5 or not all(_NUMBER.fullmatch(w) for w in words[1:5]):
+        raise ValueError(f"{words[0]}: expected <left> <top> <right> <bottom> in pixels")
+    left, top, right, bottom = (float(w) for w in words[1:5])
+    size = (round(right - left + 1), round(bottom - top + 1))
+    if not all(1 <= s <= MAX_SCREEN_PX for s in size):
+        raise ValueError(f"{words[0]}: a screen of {size[0]} x {size[1]} px is not a screen")
+    return size
 
 
 class LineReader:
@@ -168,10 +190,8 @@ class LineReader:
         t = self.time(tokens, 1, n)
         parts = text.split(None, 2)
         body = parts[2].strip() if len(parts) > 2 else ""
-        first, _, rest = body.partition(" ")
-        if _INTEGER.fullmatch(first) and rest.strip():  # MSG <time> <offset> <text>
-            t -= float(first)
-            body = rest.strip()
+        offset, body = split_offset(body)  # MSG <time> [<offset>] <text>
+        t -= offset
         words = body.split()
         if words and words[0] in ("GAZE_COORDS", "DISPLAY_COORDS"):
             self.coords[words[0]] = self.screen(n, words)
@@ -183,13 +203,10 @@ class LineReader:
         self.add_event((t / 1000.0, (body,), f"line {n}"))
 
     def screen(self, n: int, words: list[str]) -> tuple[int, int]:
-        if len(words) < 5 or not all(_NUMBER.fullmatch(w) for w in words[1:5]):
-            raise self.fail(n, f"{words[0]}: expected <left> <top> <right> <bottom> in pixels")
-        left, top, right, bottom = (float(w) for w in words[1:5])
-        size = (round(right - left + 1), round(bottom - top + 1))
-        if not all(1 <= s <= MAX_SCREEN_PX for s in size):
-            raise self.fail(n, f"{words[0]}: a screen of {size[0]} x {size[1]} px is not a screen")
-        return size
+        try:
+            return screen_of(words)
+        except ValueError as exc:
+            raise self.fail(n, str(exc)) from None
 
     def eye_event(self, n: int, head: str, tokens: list[str]) -> None:
         block = self.inside(n, head)
