@@ -165,15 +165,16 @@ def _add_import_prolab(verbs: argparse._SubParsersAction) -> None:
 
 
 def _add_import_eyelink(verbs: argparse._SubParsersAction) -> None:
-    """``gaze import-eyelink``: an EyeLink ASC file."""
+    """``gaze import-eyelink``: an EyeLink EDF or ASC file."""
     el = verbs.add_parser(
         "import-eyelink",
-        epilog="examples:\n  gazedrive gaze import-eyelink drive.asc --episodes runs/demo --marker start=SYNC_START\nThen: gazedrive sync DATASET\n",
+        epilog="examples:\n  gazedrive gaze import-eyelink drive.edf --episodes runs/demo --marker start=SYNC_START\n  gazedrive gaze import-eyelink drive.asc --episodes runs/demo --marker start=SYNC_START\nThen: gazedrive sync DATASET\n",
         formatter_class=argparse.RawDescriptionHelpFormatter,
-        help="import an SR Research EyeLink ASC file (edf2asc output)",
-        description="Import gaze recorded with an EyeLink tracker, converted to text with "
-        "edf2asc or EDF Converter (GAZE samples, the default). Each START ... END block "
-        "becomes one episode's stream; MSG lines whose text is a marker's text are its sync "
+        help="import an SR Research EyeLink EDF file, or its ASC text form (edf2asc output)",
+        description="Import gaze recorded with an EyeLink tracker: the EDF file itself "
+        "(needs pip install 'gazedrive[eyelink]') or its text form from edf2asc or EDF "
+        "Converter (GAZE samples, the default). Each recording (an ASC file's START ... END "
+        "block) becomes one episode's stream; messages (MSG) whose text is a marker's text are its sync "
         "markers (an integer offset after the time is applied as Data Viewer does); "
         "GAZE_COORDS or DISPLAY_COORDS give the screen size; samples inside a blink "
         "(SBLINK ... EBLINK) are invalid.",
@@ -181,7 +182,7 @@ def _add_import_eyelink(verbs: argparse._SubParsersAction) -> None:
     _screen_options(
         el,
         "BLOCK",
-        "BLOCK counts the START ... END blocks from 1",
+        "BLOCK counts the recordings (START ... END blocks) from 1",
         "start=start and end=end: the messages `start` and `end` sent as the drive starts and ends",
     )
     el.add_argument(

@@ -32,6 +32,7 @@ from gazedrive.errors import GazedriveError
 from gazedrive.gaze.stream import GazeStream, refuse_existing, refuse_mixed_sources, write_stream
 
 SQLITE_MAGIC = b"SQLite format 3\x00"  # the first 16 bytes of an SQLite file (OGAMA projects)
+EDF_MAGIC = b"SR_RESEARCH_"  # how an EyeLink EDF file begins
 MAX_SCREEN_PX = 100_000  # no screen is wider; also bounds gaze positions (as OGAMA's MAX_PX)
 
 
@@ -292,8 +293,11 @@ def looks_like(path: str | Path, text: str | None = None) -> str:
     path = Path(path)
     try:
         with path.open("rb") as fh:
-            if fh.read(16) == SQLITE_MAGIC:
+            head16 = fh.read(16)
+            if head16 == SQLITE_MAGIC:
                 return "an OGAMA project database (gazedrive gaze import-ogama)"
+            if head16.startswith(EDF_MAGIC):
+                return "an EyeLink EDF file (gazedrive gaze import-eyelink)"
         head = (text if text is not None else read_text(path))[:4000]
     except (OSError, GazedriveError):
         return ""

@@ -1,4 +1,8 @@
-"""Read an SR Research EyeLink ASC file (EDF2ASC's text form of an EDF) into recordings.
+"""Read an SR Research EyeLink ASC file (EDF2ASC's text form of an EDF) or the EDF itself into recordings.
+
+An EDF file (by its suffix or its ``SR_RESEARCH_`` first bytes) is read by :mod:`.edf`
+(needs ``pip install 'gazedrive[eyelink]'``) into the same blocks, turned into recordings
+here the same way.
 
 Our own small reader rather than pymovements' (which would bring polars and more with it):
 we need only the gaze samples, the messages and the block structure, and we want every
@@ -36,6 +40,7 @@ import numpy as np
 
 from gazedrive.errors import GazedriveError
 from gazedrive.gaze.formats.eyelink.asc import Block, LineReader
+from gazedrive.gaze.formats.eyelink.edf import is_edf, read_blocks
 from gazedrive.gaze.formats.screen import (
     ScreenImportConfig,
     ScreenRecording,
@@ -59,8 +64,8 @@ class EyeLinkImportConfig(ScreenImportConfig):
 
 
 def _recording(block: Block, config: EyeLinkImportConfig, where: str) -> ScreenRecording:
-    label = f"{where} (block {block.number}, line {block.line})"
-    if not block.t:
+    label = f"{where} (block {block.number}, {block.origin or f'line {block.line}'})"
+    if not len(block.t):
         raise GazedriveError(
             f"{label}: no samples; convert the EDF with samples (edf2asc without -e)"
         )
@@ -132,8 +137,18 @@ def read_asc(path: str | Path, config: EyeLinkImportConfig) -> list[ScreenRecord
     return [_recording(b, config, str(path)) for b in reader.blocks]
 
 
+def read_edf(path: str | Path, config: EyeLinkImportConfig) -> list[ScreenRecording]:
+    """Every recording of an EDF file as a recording, in file order (needs eyelinkio)."""
+    return [_recording(b, config, str(path)) for b in read_blocks(path)]
+
+
+def read_eyelink(path: str | Path, config: EyeLinkImportConfig) -> list[ScreenRecording]:
+    """An EDF file's recordings or an ASC file's blocks, by what the file is."""
+    return read_edf(path, config) if is_edf(path) else read_asc(path, config)
+
+
 def import_eyelink(
     path: str | Path, root: str | Path, config: EyeLinkImportConfig, overwrite: bool = False
 ) -> dict[int, Path]:
     """Import every mapped block as an episode's gaze stream; return episode → file."""
-    return attach(read_asc(path, config), path, root, config, SOURCE, overwrite, what="block")
+    return attach(read_eyelink(path, config), path, root, config, SOURCE, overwrite, what="block")
