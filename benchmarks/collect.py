@@ -39,14 +39,18 @@ def ray_beside_pool(config: CollectConfig, repeats: int) -> None:
 
     start = time.perf_counter()
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-    print(f"Ray {ray.__version__}: local instance of 2 CPUs started in "
-          f"{time.perf_counter() - start:.1f} s (not in the rates below)")  # fmt: skip
+    print(
+        f"Ray {ray.__version__}: local instance of 2 CPUs started in "
+        f"{time.perf_counter() - start:.1f} s (not in the rates below)"
+    )
     pool, on_ray = [], []
     for i in range(repeats):
         pool.append(frames_per_second(config, 2))
         on_ray.append(frames_per_second(config, 2, ray="auto"))
-        print(f"run {i + 1}: pool of 2 processes {pool[-1]:7.1f} frames/s, "
-              f"Ray (2 CPUs) {on_ray[-1]:7.1f} frames/s")  # fmt: skip
+        print(
+            f"run {i + 1}: pool of 2 processes {pool[-1]:7.1f} frames/s, "
+            f"Ray (2 CPUs) {on_ray[-1]:7.1f} frames/s"
+        )
     ray.shutdown()
     best_pool, best_ray = max(pool), max(on_ray)
     print(f"best: pool {best_pool:7.1f} frames/s, Ray {best_ray:7.1f} frames/s")

@@ -129,9 +129,16 @@ def main() -> int:
                 sample = backends.sample_frames(run, pipeline)
             frames, speeds, calibration, cal_speeds, source = sample
             entry = backends.measure(
-                pipeline, frames, speeds, calibration, cal_speeds, Path(tmp), name,
-                rounds=rounds, calls=max(1, args.repeats // rounds),
-            )  # fmt: skip
+                pipeline,
+                frames,
+                speeds,
+                calibration,
+                cal_speeds,
+                Path(tmp),
+                name,
+                rounds=rounds,
+                calls=max(1, args.repeats // rounds),
+            )
             entry["frames"] = source
             block = [f"{name} ({pipeline.kind}); |Δaction| on {source}:"]
             for b in backends.BACKENDS:
