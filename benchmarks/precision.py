@@ -88,7 +88,9 @@ def main() -> None:
             history = metrics(run)
             drive = scored(run, tracks, args.workers, run / "closed_loop_eval.json")
             row = {
-                "images_per_s": statistics.median(r["images_per_s"] for r in history),
+                "images_per_s": statistics.median(
+                    r["images_per_s"] for r in history if "images_per_s" in r
+                ),
                 "val_loss": history[-1]["val_loss"],
                 "reward": drive["reward"],
                 "laps": drive["laps_finished"] / drive["tracks"],
