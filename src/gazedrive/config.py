@@ -84,7 +84,8 @@ class StageConfig:
 def check_fields(config: Any) -> None:
     """Raise ValueError unless every field of the dataclass ``config`` lies within its
     metadata's bounds: ``choices`` (each item, for a sequence), ``positive`` and ``range``
-    (each number, in the option's unit: × ``scale``). The message starts with the field's
+    (each number, in the option's unit: × ``scale``; inclusive, but for the end ``open``
+    names: "low", "high" or "both"). The message starts with the field's
     name, which the command line turns into the option typed. None, and the value a field's
     metadata names ``unset``, pass as they are: they stand for a value resolved at run time
     (``threads`` 0: torch's count)."""
@@ -109,7 +110,11 @@ def check_fields(config: Any) -> None:
                     whole=isinstance(item, int) and "float" not in str(f.type),
                     positive=bool(meta.get("positive")),
                     bounds=meta.get("range"),
+                    open_end=meta.get("open", ""),
                 )
+
+
+OPEN_ENDS = ("", "low", "high", "both")
 
 
 def check_bounds(
@@ -119,27 +124,36 @@ def check_bounds(
     whole: bool,
     positive: bool = False,
     bounds: tuple[float | None, float | None] | None = None,
+    open_end: str = "",
 ) -> None:
     """Raise ValueError ``"<label> <value>: expected ..."`` for a number ≤ 0 where it must be
-    positive, or outside the inclusive ``bounds``; the one bound check of configs and the
-    command line (which labels it with the option typed)."""
+    positive, or outside ``bounds`` (inclusive but for ``open_end``: "low", "high" or
+    "both"); the one bound check of configs and the command line (which labels it with the
+    option typed)."""
     if positive and not value > 0:
         raise ValueError(f"{label} {value:g}: expected a number > 0")
     if bounds is not None:
         low, high = bounds
-        if (low is not None and not value >= low) or (high is not None and not value <= high):
-            raise ValueError(f"{label} {value:g}: expected {bounds_text(bounds, whole)}")
+        low_open, high_open = open_end in ("low", "both"), open_end in ("high", "both")
+        below = low is not None and not (value > low if low_open else value >= low)
+        above = high is not None and not (value < high if high_open else value <= high)
+        if below or above:
+            raise ValueError(f"{label} {value:g}: expected {bounds_text(bounds, whole, open_end)}")
 
 
-def bounds_text(bounds: tuple[float | None, float | None] | None, whole: bool) -> str:
-    """``a whole number in [0, 39]``, ``a number ≥ 0``: what a ranged value may be."""
+def bounds_text(
+    bounds: tuple[float | None, float | None] | None, whole: bool, open_end: str = ""
+) -> str:
+    """``a whole number in [0, 39]``, ``a number in (0, 1)``, ``a number ≥ 0``: what a ranged
+    value may be."""
     what = "a whole number" if whole else "a number"
     low, high = bounds or (None, None)
+    low_open, high_open = open_end in ("low", "both"), open_end in ("high", "both")
     if low is not None and high is not None:
-        return f"{what} in [{low:g}, {high:g}]"
+        return f"{what} in {'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
     if low is not None:
-        return f"{what} ≥ {low:g}"
-    return f"{what} ≤ {high:g}" if high is not None else what
+        return f"{what} {'>' if low_open else '≥'} {low:g}"
+    return f"{what} {'<' if high_open else '≤'} {high:g}" if high is not None else what
 
 
 def _hashable(value: Any) -> bool:

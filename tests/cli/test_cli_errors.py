@@ -16,7 +16,7 @@ from gazedrive.cli import main
 def test_absurd_collect_noise_is_refused_before_anything_is_written(tmp_path, capsys):
     out = tmp_path / "ds"
     assert main(["collect", "--episodes", "1", "--noise", "1e308", "--out", str(out)]) == 2
-    assert "noise must be a number in [0, 10]" in capsys.readouterr().err
+    assert "--noise 1e+308: expected a number in [0, 10]" in capsys.readouterr().err
     assert not out.exists()
 
 
@@ -106,7 +106,7 @@ BOUNDARY_CASES = [
     (["salmaps", "{ds}", "--sigma", "1e308"], "--sigma must be a fraction of the frame width"),
     (
         ["dagger", "{ds}", "--out", "{tmp}/d", "--stop-off-road", "1e308"],
-        "--stop-off-road must be in",
+        "--stop-off-road 1e+308: expected a number in (0, 1000]",
     ),
     (["export", "{ds}", "--out", "{tmp}/m.onnx", "--opset", "7"], "expected a whole number ≥ 11"),
     (["export", "{ds}", "--out", "{tmp}/m.onnx", "--tolerance", "1e308"], "in [0, 1]"),

@@ -138,9 +138,14 @@ def check(verb: str, flag: str, f: dataclasses.Field, text: str) -> None:
     if f.metadata.get("positive"):
         assert value > 0, f"{verb} {flag} {text!r}: accepted {value!r}, must be > 0"
     low, high = f.metadata.get("range") or (None, None)
-    if low is not None:
+    open_end = f.metadata.get("open", "")
+    if low is not None and open_end in ("low", "both"):
+        assert value > low, f"{verb} {flag} {text!r}: accepted {value!r} ≤ {low}"
+    elif low is not None:
         assert value >= low, f"{verb} {flag} {text!r}: accepted {value!r} < {low}"
-    if high is not None:
+    if high is not None and open_end in ("high", "both"):
+        assert value < high, f"{verb} {flag} {text!r}: accepted {value!r} ≥ {high}"
+    elif high is not None:
         assert value <= high, f"{verb} {flag} {text!r}: accepted {value!r} > {high}"
 
 

@@ -103,7 +103,7 @@ def test_bad_input_gives_one_line_errors(tmp_path):
     for args, expected in (
         (["--episodes", "0"], "expected a number > 0"),
         (["--episodes", "-3"], "expected a number > 0"),
-        (["--noise", "-1"], "noise must be a number"),
+        (["--noise", "-1"], "--noise -1: expected a number in [0, 10]"),
     ):
         r = run_cli("collect", "--out", str(tmp_path / "x"), *args)
         assert r.returncode != 0 and expected in r.stderr, r.stderr

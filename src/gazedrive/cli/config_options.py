@@ -16,6 +16,8 @@ Metadata keys (all optional; a verb can set or override any of them per field wi
 ``positive``      the value must be > 0
 ``range``         ``(low, high)``: the value must lie in [low, high] (either may be None: no
                   bound on that side); checked in the option's own unit, before ``scale``
+``open``          the ends of ``range`` the value may not equal: "low", "high" or "both"
+``unset``         the default that stands for "not given" (resolved at run time), unchecked
 ``flag``          the option's name when it is not ``--kebab-name``
 ``scale``         the option is given in the field's unit × scale (``--max-age-ms`` for
                   ``max_age_s``: scale 1000)
@@ -41,8 +43,8 @@ import typing
 from collections.abc import Iterable, Mapping
 from typing import Any, TypeVar
 
+from gazedrive.config import OPEN_ENDS, check_bounds, option_flag
 from gazedrive.config import bounds_text as config_bounds_text
-from gazedrive.config import check_bounds, option_flag
 from gazedrive.errors import GazedriveError
 
 C = TypeVar("C")
@@ -64,7 +66,8 @@ class OptionSpec:
     length: int | None = None  # a fixed-length tuple
     scale: float | None = None
     positive: bool = False
-    range: tuple[float | None, float | None] | None = None  # inclusive bounds
+    range: tuple[float | None, float | None] | None = None  # bounds, inclusive but for
+    open_end: str = ""  # "low", "high" or "both" (gazedrive.config.check_bounds)
 
 
 def add_config_options(
@@ -219,7 +222,14 @@ def _spec(where: str, f: dataclasses.Field, hint: Any, meta: Mapping[str, Any]) 
         meta.get("scale"),
         bool(meta.get("positive")),
         None if bounds is None else (bounds[0], bounds[1]),
+        _open_end(where, meta.get("open", "")),
     )
+
+
+def _open_end(where: str, open_end: str) -> str:
+    if open_end not in OPEN_ENDS:
+        raise TypeError(f"{where}: open is one of {', '.join(map(repr, OPEN_ENDS))}")
+    return open_end
 
 
 def _unwrap(hint: Any, where: str) -> tuple[type, type | None, int | None]:
@@ -274,7 +284,12 @@ def _check(spec: OptionSpec, value: Any) -> None:
         raise GazedriveError(f"{spec.flag} {text}: {spec.name} must fit in 64 bits")
     try:
         check_bounds(
-            spec.flag, value, whole=spec.kind is int, positive=spec.positive, bounds=spec.range
+            spec.flag,
+            value,
+            whole=spec.kind is int,
+            positive=spec.positive,
+            bounds=spec.range,
+            open_end=spec.open_end,
         )
     except ValueError as exc:
         raise GazedriveError(str(exc)) from None
@@ -282,7 +297,7 @@ def _check(spec: OptionSpec, value: Any) -> None:
 
 def bounds_text(spec: OptionSpec) -> str:
     """``a whole number in [0, 39]``, ``a number ≥ 0``: what a ranged option accepts."""
-    return config_bounds_text(spec.range, spec.kind is int)
+    return config_bounds_text(spec.range, spec.kind is int, spec.open_end)
 
 
 def _whole(text: str) -> int:

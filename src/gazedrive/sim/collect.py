@@ -36,7 +36,10 @@ class CollectConfig(StageConfig):
     episodes: int = field(default=10, metadata={"help": "episodes to record", "positive": True})
     seed: int = field(
         default=0,
-        metadata={"help": "base seed of the tracks: episode i drives track seed seed·10000 + i"},
+        metadata={
+            "help": "base seed of the tracks: episode i drives track seed seed·10000 + i",
+            "range": (0, None),
+        },
     )
     max_steps: int = field(
         default=1000, metadata={"help": "step limit per episode", "positive": True}
@@ -45,12 +48,18 @@ class CollectConfig(StageConfig):
         default=0.0,
         metadata={
             "help": "std of a correlated steering perturbation the car executes; labels stay "
-            "the oracle's clean action, so the data shows recoveries"
+            "the oracle's clean action, so the data shows recoveries",
+            # Steering lives in [-1, 1]: a perturbation std above 10 is no longer noise.
+            "range": (0, 10),
         },
     )
     noise_correlation: float = field(
         default=0.9,
-        metadata={"help": "AR(1) coefficient of the perturbation per step: it lasts ~10 steps"},
+        metadata={
+            "help": "AR(1) coefficient of the perturbation per step: it lasts ~10 steps",
+            "range": (0, 1),
+            "open": "high",
+        },
     )
     camera: str = field(
         default="top",
@@ -64,7 +73,7 @@ class CollectConfig(StageConfig):
         default=96,
         metadata={
             "help": "frame width and height in pixels, hood camera only (227 like Deepdrive)",
-            "positive": True,
+            "range": (constants.MIN_FRAME_SIZE, constants.MAX_FRAME_SIZE),
         },
     )
     oracle: dict = field(
@@ -73,36 +82,17 @@ class CollectConfig(StageConfig):
     )
 
     def __post_init__(self) -> None:
-        if not isinstance(self.episodes, int) or self.episodes <= 0:
-            raise ValueError(f"episodes must be a positive whole number, got {self.episodes}")
-        if self.max_steps <= 0:
-            raise ValueError(f"max_steps must be positive, got {self.max_steps}")
-        # Track seeds seed·10000 + i must be ≥ 0 and < 2**31 (the simulator's seed range).
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
-            raise ValueError(f"seed must be a whole number, got {self.seed!r}")
-        if self.seed < 0 or self.track_seed(self.episodes - 1) >= TRACK_SEED_LIMIT:
+        # Each field's bounds are its metadata's (checked by StageConfig); here the rules
+        # across fields. Track seeds seed·10000 + i must stay below 2**31 (the simulator's).
+        if self.track_seed(self.episodes - 1) >= TRACK_SEED_LIMIT:
             raise ValueError(
                 f"seed must be between 0 and {(TRACK_SEED_LIMIT - self.episodes) // 10_000} "
                 f"for {self.episodes} episodes (track seeds seed·10000 + i must be below 2**31), "
                 f"got {self.seed}"
             )
-        # Steering lives in [-1, 1]: a perturbation std above 10 is no longer noise.
-        if not (math.isfinite(self.noise) and 0 <= self.noise <= 10):
-            raise ValueError(f"noise must be a number in [0, 10], got {self.noise}")
-        if not 0 <= self.noise_correlation < 1:
-            raise ValueError(f"noise_correlation must be in [0, 1), got {self.noise_correlation}")
-        if self.camera not in constants.CAMERAS:
-            raise ValueError(
-                f"camera must be one of {', '.join(constants.CAMERAS)}, got {self.camera!r}"
-            )
         if self.camera == "top" and self.frame_size != 96:
             raise ValueError(
                 "the top-down camera renders 96×96 only; use --camera hood for other sizes"
-            )
-        if not constants.MIN_FRAME_SIZE <= self.frame_size <= constants.MAX_FRAME_SIZE:
-            raise ValueError(
-                f"frame_size must be between {constants.MIN_FRAME_SIZE} and {constants.MAX_FRAME_SIZE}, "
-                f"got {self.frame_size}"
             )
         OracleParams(**self.oracle)
 

@@ -113,11 +113,10 @@ class FusionStudyConfig(StageConfig):
     workers: int = workers_field("closed-loop processes (the drives do not depend on it)")
 
     def __post_init__(self) -> None:
+        # Each fusion and map is checked against its field's choices by StageConfig; here
+        # the rows' FUSION:MAP form and that some map is asked for.
         object.__setattr__(self, "fusions", tuple(self.fusions))
         object.__setattr__(self, "maps", tuple(self.maps))
-        unknown = [f for f in self.fusions if f not in FUSIONS]
-        if unknown:
-            raise ValueError(f"fusions must be among {', '.join(FUSIONS)}, got {unknown}")
         object.__setattr__(self, "rows", tuple(self.rows))
         for row in self.rows:
             fusion, _, source = row.partition(":")
@@ -126,9 +125,8 @@ class FusionStudyConfig(StageConfig):
                     f"rows must be FUSION:MAP with a fusion among {', '.join(FUSIONS)} and a "
                     f"map among {', '.join(MAP_SOURCES)}, got {row!r}"
                 )
-        unknown = [m for m in self.maps if m not in MAP_SOURCES]
-        if unknown or not self.maps:
-            raise ValueError(f"maps must be among {', '.join(MAP_SOURCES)}, got {list(self.maps)}")
+        if not self.maps:
+            raise ValueError(f"maps must name at least one of {', '.join(MAP_SOURCES)}")
 
 
 @dataclass(frozen=True)

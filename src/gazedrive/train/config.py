@@ -7,7 +7,6 @@ bounds gazedrive.train.defaults'; this module checks a configuration and fills o
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 from dataclasses import dataclass
 from typing import Any
@@ -26,26 +25,10 @@ from gazedrive.train.precision import resolve_precision
 @dataclass(frozen=True)
 class TrainConfig(TrainOptions):
     def __post_init__(self) -> None:
-        # Each field's own bounds (choices, positive, range) are its metadata's, checked by
-        # StageConfig before this; here the bounds no inclusive range says (an open end) and
-        # the rules across fields.
-        checks = [
-            (math.isfinite(self.lr) and self.lr > 0, f"lr must be > 0, got {self.lr}"),
-            (0 <= self.momentum < 1, f"momentum must be in [0, 1), got {self.momentum}"),
-            (0 < self.val_fraction < 1, f"val_fraction must be in (0, 1), got {self.val_fraction}"),
-            (self.lambda2 > 0, f"lambda2 must be > 0, got {self.lambda2}"),
-            (
-                0 <= self.roadsal_floor < 1,
-                f"roadsal_floor must be in [0, 1), got {self.roadsal_floor}",
-            ),
-            (
-                self.optimizer == "keras_sgd" or self.decay == 0,
-                "decay applies to optimizer keras_sgd only",
-            ),
-        ]
-        for ok, message in checks:
-            if not ok:
-                raise ValueError(message)
+        # Each field's own bounds (choices, positive, range, open ends) are its metadata's,
+        # checked by StageConfig before this; here only the rules across fields.
+        if self.optimizer != "keras_sgd" and self.decay != 0:
+            raise ValueError("decay applies to optimizer keras_sgd only")
         self._check_fusion()
         if self.task == "driver" and self.input == "roadsal" and not self.roadsal:
             raise ValueError(
@@ -64,14 +47,6 @@ class TrainConfig(TrainOptions):
 
     def _check_fusion(self) -> None:
         checks = [
-            (
-                0.0 <= self.fusion_floor < 1.0,
-                f"fusion_floor must be in [0, 1), got {self.fusion_floor}",
-            ),
-            (
-                0.0 < self.gaze_keep_min <= 1.0,
-                f"gaze_keep_min must be in (0, 1], got {self.gaze_keep_min}",
-            ),
             (
                 self.fusion == "multiply" or self.input != "raw",
                 f"--fusion {self.fusion} needs a map: --input roadsal, autotasksal, salfcn or gaze",

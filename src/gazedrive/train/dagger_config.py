@@ -17,50 +17,49 @@ MAX_OFF_ROAD = 1000.0
 
 @dataclass(frozen=True)
 class DaggerConfig(StageConfig):
-    rounds: int = field(default=3, metadata={"help": "DAgger rounds after round 0"})
-    drives_per_round: int = field(
-        default=6, metadata={"help": "fresh training tracks driven per round"}
+    rounds: int = field(
+        default=3, metadata={"help": "DAgger rounds after round 0", "range": (1, 50)}
     )
-    max_steps: int = field(default=1000, metadata={"help": "step limit of each drive"})
+    drives_per_round: int = field(
+        default=6, metadata={"help": "fresh training tracks driven per round", "range": (1, 99)}
+    )
+    max_steps: int = field(
+        default=1000, metadata={"help": "step limit of each drive", "positive": True}
+    )
     beta0: float = field(
         default=0.5,
-        metadata={"help": "β_i = beta0^i: per-step probability of executing the oracle's action"},
+        metadata={
+            "help": "β_i = beta0^i: per-step probability of executing the oracle's action",
+            "range": (0, 1),
+        },
     )
     epochs_per_round: int = field(
-        default=1, metadata={"help": "fine-tuning epochs on the aggregated data per round"}
+        default=1,
+        metadata={"help": "fine-tuning epochs on the aggregated data per round", "positive": True},
     )
     stop_off_road: float = field(
         default=3 * ROAD_HALF_WIDTH,
-        metadata={"help": "end a drive once the car is this far (world units) off the centre line"},
+        metadata={
+            "help": "end a drive once the car is this far (world units) off the centre line",
+            "range": (0, MAX_OFF_ROAD),
+            "open": "low",
+        },
     )
     curve_tracks: int = field(
         default=2,
-        metadata={"help": "validation tracks (800000+) each round's driver drives alone (0: none)"},
+        metadata={
+            "help": "validation tracks (800000+) each round's driver drives alone (0: none)",
+            "range": (0, 100),
+        },
     )
     workers: int = workers_field("simulator processes (the drives do not depend on it)")
     seed: int = field(
         default=0,
-        metadata={"help": "which DAgger tracks: 500000 + seed·10000 + round·100 + drive (0..39)"},
+        metadata={
+            "help": "which DAgger tracks: 500000 + seed·10000 + round·100 + drive",
+            "range": (0, 39),
+        },
     )
-
-    def __post_init__(self) -> None:
-        checks = [
-            (1 <= self.rounds <= 50, f"rounds must be 1..50, got {self.rounds}"),
-            (1 <= self.drives_per_round <= 99, "drives_per_round must be 1..99"),
-            (self.max_steps >= 1, "max_steps must be ≥ 1"),
-            (0.0 <= self.beta0 <= 1.0, f"beta0 must be in [0, 1], got {self.beta0}"),
-            (self.epochs_per_round >= 1, "epochs_per_round must be ≥ 1"),
-            (
-                0 < self.stop_off_road <= MAX_OFF_ROAD,
-                f"stop_off_road must be in (0, {MAX_OFF_ROAD:g}] world units",
-            ),
-            (0 <= self.curve_tracks <= 100, "curve_tracks must be 0..100"),
-            (self.workers >= 1, "workers must be ≥ 1"),
-            (0 <= self.seed < 40, f"seed must be 0..39, got {self.seed}"),
-        ]
-        for ok, message in checks:
-            if not ok:
-                raise ValueError(message)
 
     def beta(self, round_: int) -> float:
         return self.beta0**round_

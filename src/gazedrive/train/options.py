@@ -63,6 +63,8 @@ class TrainOptions(StageConfig):
         metadata={
             "help": "α of --fusion floor: the darkest the periphery gets",
             "tasks": ("driver",),
+            "range": (0, 1),
+            "open": "high",
         },
     )
     coverage_weight: float = field(
@@ -79,6 +81,8 @@ class TrainOptions(StageConfig):
         metadata={
             "help": "gaze dropout: the keep probability far from the gaze (1 at the gaze peak)",
             "tasks": ("driver",),
+            "range": (0, 1),
+            "open": "low",
         },
     )
     roadsal: str | None = field(
@@ -136,8 +140,12 @@ class TrainOptions(StageConfig):
             "choices": OPTIMIZERS,
         },
     )
-    lr: float = field(default=1e-3, metadata={"help": "learning rate", "range": (None, MAX_LR)})
-    momentum: float = field(default=0.0, metadata={"help": "keras_sgd momentum"})
+    lr: float = field(
+        default=1e-3, metadata={"help": "learning rate", "positive": True, "range": (None, MAX_LR)}
+    )
+    momentum: float = field(
+        default=0.0, metadata={"help": "keras_sgd momentum", "range": (0, 1), "open": "high"}
+    )
     decay: float = field(
         default=0.0,
         metadata={"help": "keras_sgd time decay: lr/(1+decay·step)", "range": (0, MAX_DECAY)},
@@ -147,7 +155,12 @@ class TrainOptions(StageConfig):
         metadata={"help": "seed of the initial weights and batch order", "range": (0, None)},
     )
     val_fraction: float = field(
-        default=0.2, metadata={"help": "share of non-test episodes for validation"}
+        default=0.2,
+        metadata={
+            "help": "share of non-test episodes for validation",
+            "range": (0, 1),
+            "open": "both",
+        },
     )
     split_seed: int = field(
         default=0,
@@ -199,6 +212,7 @@ class TrainOptions(StageConfig):
         metadata={
             "help": "weight of LOSS2, action MSE (eq. 5)",
             "tasks": ("autotasksal",),
+            "positive": True,
             "range": (None, MAX_LOSS_WEIGHT),
         },
     )
@@ -217,6 +231,8 @@ class TrainOptions(StageConfig):
             "paper's pure product, which blanks all but the salient blob; 0.25 keeps some "
             "context)",
             "tasks": ("driver",),
+            "range": (0, 1),
+            "open": "high",
         },
     )
     eval_batch_size: int = field(
