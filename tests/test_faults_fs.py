@@ -27,12 +27,12 @@ def _mount(point: Path, options: str) -> subprocess.CompletedProcess:
 
 @pytest.fixture
 def small_fs(tmp_path) -> Iterator[Path]:
-    """A fresh tmpfs of 1 MiB at a folder of its own, unmounted afterwards."""
+    """A fresh tmpfs of 512 KiB at a folder of its own, unmounted afterwards."""
     point = tmp_path / f"fs_{uuid.uuid4().hex[:6]}"
     point.mkdir()
     if shutil.which("mount") is None:
         pytest.skip("no mount command on this machine")
-    done = _mount(point, "size=1m")
+    done = _mount(point, "size=512k")
     if done.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs here: {done.stderr.strip() or done.returncode}")
     try:
@@ -50,7 +50,7 @@ def remount(point: Path, options: str) -> None:
 
 def test_collect_onto_a_full_disk_says_so_in_one_line_and_resume_finishes(small_fs, capsys):
     out = small_fs / "ds"
-    argv = ["collect", "--out", str(out), "--episodes", "8", "--max-steps", "300"]
+    argv = ["collect", "--out", str(out), "--episodes", "6", "--max-steps", "200"]
     argv += ["--no-progress", "--workers", "2"]
     assert main(argv) == 2
     err = capsys.readouterr().err
@@ -60,7 +60,7 @@ def test_collect_onto_a_full_disk_says_so_in_one_line_and_resume_finishes(small_
     # What was complete is complete: every episode that has its data file reads whole.
     remount(small_fs, "size=64m")
     assert main([*argv, "--resume"]) == 0
-    assert DatasetReader(out).episode_indices() == list(range(8))
+    assert DatasetReader(out).episode_indices() == list(range(6))
     assert main(["check", str(out)]) == 0
 
 

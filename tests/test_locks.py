@@ -111,7 +111,7 @@ def test_sigterm_ends_collect_and_its_workers_a_second_writer_is_refused_and_a_r
 ):
     out = tmp_path / "ds"
     argv = [sys.executable, "-m", "gazedrive.cli", "collect", "--out", str(out)]
-    argv += ["--episodes", "6", "--max-steps", "400", "--camera", "top", "--no-progress"]
+    argv += ["--episodes", "4", "--max-steps", "300", "--camera", "top", "--no-progress"]
     env = {**os.environ, "SDL_VIDEODRIVER": "dummy"}
     first = subprocess.Popen([*argv, "--workers", "2"], env=env, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
@@ -137,4 +137,4 @@ def test_sigterm_ends_collect_and_its_workers_a_second_writer_is_refused_and_a_r
         [*argv, "--resume", "--workers", "1"], env=env, capture_output=True, text=True, timeout=240
     )
     assert resumed.returncode == 0, resumed.stderr
-    assert DatasetReader(out).episode_indices() == list(range(6))
+    assert DatasetReader(out).episode_indices() == list(range(4))

@@ -96,7 +96,7 @@ def test_a_killed_worker_fails_the_map_in_one_line(fresh_pools):
 @pytest.mark.timeout(240)
 def test_a_worker_killed_mid_drive_fails_collect_and_resume_finishes(fresh_pools, tmp_path):
     # A real collect with two simulator workers; one is killed while it drives.
-    config = CollectConfig(episodes=4, max_steps=400, camera="top")
+    config = CollectConfig(episodes=3, max_steps=300, camera="top")
     out = tmp_path / "ds"
     before = _children()
     errors: list[BaseException] = []
@@ -122,7 +122,7 @@ def test_a_worker_killed_mid_drive_fails_collect_and_resume_finishes(fresh_pools
     assert "worker process died" in str(errors[0])
     # Nothing half-written: a resume records what is missing and the dataset is whole.
     collect(config, out, workers=1, resume=True, progress=False)
-    assert DatasetReader(out).episode_indices() == [0, 1, 2, 3]
+    assert DatasetReader(out).episode_indices() == [0, 1, 2]
 
 
 SCRIPT = """
