@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, Literal, TypeVar
@@ -102,6 +103,10 @@ def check_fields(config: Any) -> None:
             numeric = meta.get("positive") or meta.get("range") is not None
             if numeric and (isinstance(item, bool) or not isinstance(item, int | float)):
                 raise ValueError(f"{f.name} {item!r}: expected a number")
+            if numeric and f.type in (int, "int") and not isinstance(item, int):
+                raise ValueError(f"{f.name} {item!r}: expected a whole number")
+            if numeric and isinstance(item, float) and not math.isfinite(item):
+                raise ValueError(f"{f.name} {item!r}: expected a finite number")
             if numeric:
                 scale = meta.get("scale")
                 check_bounds(
@@ -130,15 +135,19 @@ def check_bounds(
     positive, or outside ``bounds`` (inclusive but for ``open_end``: "low", "high" or
     "both"); the one bound check of configs and the command line (which labels it with the
     option typed)."""
+
+    def shown() -> str:  # only where it fails: other options' values need not be numbers
+        return str(value) if isinstance(value, int) else f"{value:g}"
+
     if positive and not value > 0:
-        raise ValueError(f"{label} {value:g}: expected a number > 0")
+        raise ValueError(f"{label} {shown()}: expected a number > 0")
     if bounds is not None:
         low, high = bounds
         low_open, high_open = open_end in ("low", "both"), open_end in ("high", "both")
         below = low is not None and not (value > low if low_open else value >= low)
         above = high is not None and not (value < high if high_open else value <= high)
         if below or above:
-            raise ValueError(f"{label} {value:g}: expected {bounds_text(bounds, whole, open_end)}")
+            raise ValueError(f"{label} {shown()}: expected {bounds_text(bounds, whole, open_end)}")
 
 
 def bounds_text(

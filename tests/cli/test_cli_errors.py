@@ -101,9 +101,15 @@ BOUNDARY_CASES = [
         ["train", "driver", "--data", "{ds}", "--out", "{tmp}/r", "--speed-loss-weight", "1e30"],
         "[0, 1000]",
     ),
-    (["sync", "{ds}", "--max-drift-ppm", "1e308"], "--max-drift-ppm must be in (0, 1e+06]"),
-    (["sync", "{ds}", "--outlier-radius", "1e308"], "--outlier-radius must be a fraction"),
-    (["salmaps", "{ds}", "--sigma", "1e308"], "--sigma must be a fraction of the frame width"),
+    (
+        ["sync", "{ds}", "--max-drift-ppm", "1e308"],
+        "--max-drift-ppm 1e+308: expected a number in (0, 1e+06]",
+    ),
+    (
+        ["sync", "{ds}", "--outlier-radius", "1e308"],
+        "--outlier-radius 1e+308: expected a number in (0, 2]",
+    ),
+    (["salmaps", "{ds}", "--sigma", "1e308"], "--sigma 1e+308: expected a number in (0, 1]"),
     (
         ["dagger", "{ds}", "--out", "{tmp}/d", "--stop-off-road", "1e308"],
         "--stop-off-road 1e+308: expected a number in (0, 1000]",

@@ -281,9 +281,15 @@ def test_train_options_fill_from_the_task_defaults():
         (["sync", "{tmp}", "--weight-decay", "nan"], "--weight-decay nan"),
         (["salmaps", "{tmp}", "--sigma", "inf"], "--sigma inf: sigma_frac must be a finite"),
         # a config's own check names the option (a renamed one too), not the field
-        (["sync", "{tmp}", "--weight-decay", "2"], "error: --weight-decay must be in (0, 1]"),
-        (["salmaps", "{tmp}", "--sigma", "5"], "error: --sigma must be a fraction of the frame"),
-        (["sync", "{tmp}", "--outlier-radius", "-1"], "error: --outlier-radius must be a"),
+        (
+            ["sync", "{tmp}", "--weight-decay", "2"],
+            "error: --weight-decay 2: expected a number in (0, 1]",
+        ),
+        (["salmaps", "{tmp}", "--sigma", "5"], "error: --sigma 5: expected a number in (0, 1]"),
+        (
+            ["sync", "{tmp}", "--outlier-radius", "-1"],
+            "error: --outlier-radius -1: expected a number in (0, 2]",
+        ),
     ],
 )
 def test_the_verbs_refuse_non_finite_and_huge_numbers_in_one_line(tmp_path, capsys, argv, message):

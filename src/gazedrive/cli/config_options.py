@@ -15,7 +15,7 @@ Metadata keys (all optional; a verb can set or override any of them per field wi
 ``metavar``       the value's name in ``--help`` (N for whole numbers, X for numbers)
 ``positive``      the value must be > 0
 ``range``         ``(low, high)``: the value must lie in [low, high] (either may be None: no
-                  bound on that side); checked in the option's own unit, before ``scale``
+                  bound on that side), in the field's unit (a verb's ``scale`` converts it)
 ``open``          the ends of ``range`` the value may not equal: "low", "high" or "both"
 ``unset``         the default that stands for "not given" (resolved at run time), unchecked
 ``flag``          the option's name when it is not ``--kebab-name``
@@ -193,7 +193,13 @@ def _as_flag(message: str, specs: Mapping[str, OptionSpec]) -> str:
 
 
 def _meta(f: dataclasses.Field, options: Mapping[str, Mapping[str, Any]] | None) -> dict:
-    return {**f.metadata, **(options or {}).get(f.name, {})}
+    override = (options or {}).get(f.name, {})
+    meta = {**f.metadata, **override}
+    scale, bounds = override.get("scale"), f.metadata.get("range")
+    if scale is not None and bounds is not None and "range" not in override:
+        # The field's bounds are in its own unit; the option is typed in unit × scale.
+        meta["range"] = tuple(None if b is None else b * scale for b in bounds)
+    return meta
 
 
 def _default(f: dataclasses.Field) -> Any:

@@ -44,7 +44,7 @@ gaze-modulated dropout to the first two convolutions' activations during trainin
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import torch
@@ -68,8 +68,10 @@ class DriverConfig(StageConfig):
     outputs: int = 3
     speed_input: bool = False  # feed the measured speed to the FC part
     speed_head: bool = False  # auxiliary head predicting the speed from the image features
-    history: int = 1  # frames stacked on the channels: the current one and history−1 earlier
-    history_stride: int = 1  # simulator steps between stacked frames
+    # Frames stacked on the channels (the current one and history−1 earlier), and the
+    # simulator steps between them.
+    history: int = field(default=1, metadata={"positive": True})
+    history_stride: int = field(default=1, metadata={"positive": True})
     frame_channels: int = 3  # input channels per frame: 3 (RGB), 4 (+ map), 6 (two streams)
     two_stream: bool = False  # raw and frame × map through two conv towers, features averaged
     coverage_head: bool = False  # training-only 1×1 conv for the coverage-based gaze loss
@@ -80,11 +82,6 @@ class DriverConfig(StageConfig):
             raise ValueError(
                 f"frame_channels must be 3 or 4, or 6 with two_stream; got "
                 f"{self.frame_channels} (two_stream={self.two_stream})"
-            )
-        if self.history < 1 or self.history_stride < 1:
-            raise ValueError(
-                f"history and history_stride must be ≥ 1, got {self.history} and "
-                f"{self.history_stride}"
             )
         if self.conv_output_side() < 1:
             raise ValueError(

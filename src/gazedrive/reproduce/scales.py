@@ -35,10 +35,11 @@ def driving_models(models: tuple[str, ...] | list[str]) -> tuple[str, ...]:
 @dataclass(frozen=True)
 class Scale(StageConfig):
     name: str
-    episodes: int  # every fifth is a held-out test track
+    # Every fifth is a held-out test track: a reproduction needs one at least.
+    episodes: int = field(metadata={"range": (5, None)})
     max_steps: int
     noise: float  # steering perturbation while recording, for recoveries
-    seeds: int  # training seeds per model
+    seeds: int = field(metadata={"positive": True})  # training seeds per model
     roadsal_epochs: int
     roadsal_batch: int
     driver_epochs: int
@@ -50,7 +51,7 @@ class Scale(StageConfig):
     # Simulator processes (collect, DAgger's drives, the closed loop): a speed setting only,
     # hashed into no stage (the drives and episodes do not depend on it), so a run resumed
     # with another count redoes nothing. Default: the cores this process may use.
-    workers: int = field(default_factory=usable_cores)
+    workers: int = field(default_factory=usable_cores, metadata={"positive": True})
     # SalFCN (beyond the paper: the saliency model that beats the mean map) for the first
     # this many seeds; its saliency scores need no interval, and the fusion study falls back
     # on seed 0's. None: every seed.
@@ -66,12 +67,6 @@ class Scale(StageConfig):
     driving_tracks: int = 20  # held-out tracks for the driving section (and the oracle)
 
     def __post_init__(self) -> None:
-        if self.episodes < 5:
-            raise ValueError("a reproduction needs ≥ 5 episodes (one is the test track)")
-        if self.seeds < 1:
-            raise ValueError("seeds must be ≥ 1")
-        if self.workers < 1:
-            raise ValueError("workers must be ≥ 1")
         object.__setattr__(self, "driving_models", driving_models(self.driving_models))
         if not 0 <= self.driving_seeds <= self.seeds:
             raise ValueError("driving_seeds must be between 0 and seeds")

@@ -209,11 +209,11 @@ def test_long_windows_are_bounded_and_processed_in_blocks():
 @pytest.mark.parametrize(
     ("change", "message"),
     [
-        ({"window": 1_000_000_000}, r"window must be a whole number of samples in 1\.\.127"),
+        ({"window": 1_000_000_000}, r"window 1000000000: expected a whole number in \[1, 127\]"),
         ({"window": 0}, "window"),
         ({"window": 2.5}, "window"),
         ({"window": True}, "window"),
-        ({"max_age_s": float("inf")}, "max_age_s must be a finite number"),
+        ({"max_age_s": float("inf")}, "max_age_s inf: expected a finite number"),
         ({"max_age_s": float("nan")}, "max_age_s"),
         ({"max_age_s": 1e9}, "max_age_s"),
         ({"outlier_radius_frac": float("inf")}, "outlier_radius_frac"),
@@ -232,5 +232,5 @@ def test_sync_cli_refuses_a_huge_window_in_one_line(tiny_dataset, capsys):
     assert main(["sync", str(tiny_dataset.root), "--window", "1000000000"]) == 2
     assert main(["sync", str(tiny_dataset.root), "--max-age-ms", "inf"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 2 and "window must be a whole number" in err[0]
+    assert len(err) == 2 and "--window 1000000000: expected a whole number in [1, 127]" in err[0]
     assert "max_age_s must be a finite number" in err[1] and "--max-age-ms inf" in err[1]

@@ -29,7 +29,7 @@ one-line :class:`~gazedrive.errors.GazedriveError` naming the file, line and col
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -320,12 +320,8 @@ def validity(rows: Rows, gaze: np.ndarray) -> np.ndarray:
 @dataclass(frozen=True)
 class ProLabImportConfig(ScreenImportConfig):
     participant: str = ""  # "" = the only participant of the export
-    time_unit: str = ""  # "" = from the header; "ms" or "us" when the header has no unit
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        if self.time_unit not in ("", "ms", "us"):
-            raise ValueError(f"time_unit must be 'ms' or 'us', got {self.time_unit!r}")
+    # "" = from the header; "ms" or "us" when the header has no unit.
+    time_unit: str = field(default="", metadata={"choices": ("", "ms", "us")})
 
 
 def _recording(rows: Rows, key: str, idx: np.ndarray, t, gaze, valid, size, chosen: str):

@@ -13,7 +13,7 @@ reads it with :class:`gazedrive.data.salmaps.SalmapsReader`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -33,20 +33,14 @@ from gazedrive.io import atomic_path
 @dataclass(frozen=True)
 class SaliencyConfig(StageConfig):
     sync_hash: str = ""
-    sigma_frac: float = 20 / 227
+    # σ as a fraction of the frame width; one wider than the frame is a flat map.
+    sigma_frac: float = field(default=20 / 227, metadata={"range": (0, 1), "open": "low"})
     debias: bool = True
-    central_side_sigmas: float = 2.0  # side of the central square, in σ
-    crop_reach_sigmas: float = 2.0  # crops reach this far past the centre (half the 4σ square)
+    # The side of the central square, in σ; how far the crops reach past the centre (half
+    # the 4σ square).
+    central_side_sigmas: float = field(default=2.0, metadata={"positive": True})
+    crop_reach_sigmas: float = field(default=2.0, metadata={"range": (0, None)})
     mask_hud_in_crops: bool = True
-
-    def __post_init__(self) -> None:
-        # σ as a fraction of the frame width; one wider than the frame is a flat map.
-        if not 0 < self.sigma_frac <= 1:
-            raise ValueError(
-                f"sigma_frac must be a fraction of the frame width in (0, 1], got {self.sigma_frac}"
-            )
-        if not (self.central_side_sigmas > 0 and self.crop_reach_sigmas >= 0):
-            raise ValueError("central_side_sigmas must be > 0 and crop_reach_sigmas ≥ 0")
 
     def sigma(self, width: int) -> float:
         return self.sigma_frac * width

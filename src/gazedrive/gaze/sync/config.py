@@ -22,11 +22,18 @@ MAX_DRIFT_PPM = 1e6  # a drift of 100 %: one clock running at twice the other's 
 class SyncConfig(StageConfig):
     window: int = field(
         default=5,
-        metadata={"help": "samples averaged per frame: the reference and the ones just before it"},
+        metadata={
+            "help": "samples averaged per frame: the reference and the ones just before it",
+            "range": (1, MAX_WINDOW),
+        },
     )
     weight_decay: float = field(
         default=0.8,
-        metadata={"help": "weight of the k-th sample back is decay**k (0.8: 1, .8, .64, ...)"},
+        metadata={
+            "help": "weight of the k-th sample back is decay**k (0.8: 1, .8, .64, ...)",
+            "range": (0, 1),
+            "open": "low",
+        },
     )
     outlier_radius_frac: float = field(
         default=10 / 227,
@@ -34,10 +41,17 @@ class SyncConfig(StageConfig):
             "help": "drop samples farther than this fraction of the frame width from the "
             "reference (the paper's 10 px of 227)",
             "metavar": "FRACTION",
+            "range": (0, MAX_OUTLIER_RADIUS_FRAC),
+            "open": "low",
         },
     )
     max_age_s: float = field(
-        default=0.1, metadata={"help": "how old a frame's reference sample may be"}
+        default=0.1,
+        metadata={
+            "help": "how old a frame's reference sample may be",
+            "range": (0, MAX_AGE_S),
+            "open": "low",
+        },
     )
     drop_off_frame: bool = field(
         default=True, metadata={"help": "drop samples that fall outside the frame"}
@@ -46,33 +60,11 @@ class SyncConfig(StageConfig):
         default=20000.0,
         metadata={
             "help": "largest clock drift the markers may imply, in ppm (2 %: catches "
-            "mismatched markers, tolerates key jitter)"
+            "mismatched markers, tolerates key jitter)",
+            "range": (0, MAX_DRIFT_PPM),
+            "open": "low",
         },
     )
-
-    def __post_init__(self) -> None:
-        window = self.window
-        if isinstance(window, bool) or not isinstance(window, int) or not 1 <= window <= MAX_WINDOW:
-            raise ValueError(
-                f"window must be a whole number of samples in 1..{MAX_WINDOW}, got {window!r}"
-            )
-        if not 0 < self.weight_decay <= 1:
-            raise ValueError(f"weight_decay must be in (0, 1], got {self.weight_decay}")
-        radius = self.outlier_radius_frac
-        if not (math.isfinite(radius) and 0 < radius <= MAX_OUTLIER_RADIUS_FRAC):
-            raise ValueError(
-                f"outlier_radius_frac must be a fraction of the frame width in "
-                f"(0, {MAX_OUTLIER_RADIUS_FRAC:g}], got {radius}"
-            )
-        if not (math.isfinite(self.max_age_s) and 0 < self.max_age_s <= MAX_AGE_S):
-            raise ValueError(
-                f"max_age_s must be a finite number of seconds in (0, {MAX_AGE_S:g}], "
-                f"got {self.max_age_s} (--max-age-ms {self.max_age_s * 1e3:g})"
-            )
-        if not (math.isfinite(self.max_drift_ppm) and 0 < self.max_drift_ppm <= MAX_DRIFT_PPM):
-            raise ValueError(
-                f"max_drift_ppm must be in (0, {MAX_DRIFT_PPM:g}], got {self.max_drift_ppm}"
-            )
 
     @property
     def weights(self) -> np.ndarray:

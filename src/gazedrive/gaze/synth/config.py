@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 from gazedrive.config import StageConfig
@@ -31,11 +30,12 @@ class SynthGazeConfig(StageConfig):
     )
     accuracy_deg: float = 0.4
     precision_deg: float = 0.34
-    fixation_median_ms: float = 280.0
+    fixation_median_ms: float = field(default=280.0, metadata={"positive": True})
     fixation_sigma: float = 0.35
-    p_guiding: float = 0.75
-    p_near: float = 0.10
-    p_tangent: float = 0.6
+    # Probabilities of a fixation's kind (the rest are look-aheads) and of a bend's tangent.
+    p_guiding: float = field(default=0.75, metadata={"range": (0, 1)})
+    p_near: float = field(default=0.10, metadata={"range": (0, 1)})
+    p_tangent: float = field(default=0.6, metadata={"range": (0, 1)})
     headway_s: tuple = (1.0, 2.0)
     near_headway_s: tuple = (0.3, 0.6)
     far_headway_s: tuple = (2.5, 4.0)
@@ -43,9 +43,9 @@ class SynthGazeConfig(StageConfig):
     tangent_inset: float = 2.5
     bend_deg: float = 15.0  # heading change of the visible road that makes it a bend
     margin_px: float = 8.0
-    max_lookahead: float = 120.0
+    max_lookahead: float = field(default=120.0, metadata={"positive": True})
     blink_rate_per_min: float = 12.0
-    blink_median_ms: float = 150.0
+    blink_median_ms: float = field(default=150.0, metadata={"positive": True})
     clock_offset_range_s: tuple = (100.0, 5000.0)
     drift_ppm: float = 40.0
     marker_jitter_ms: float = 2.0
@@ -58,30 +58,6 @@ class SynthGazeConfig(StageConfig):
             if len(pair) != 2 or pair[0] > pair[1]:
                 raise ValueError(f"{name} must be (low, high) with low ≤ high, got {pair}")
             object.__setattr__(self, name, pair)
-        positive = (
-            "rate_hz",
-            "px_per_degree",
-            "fixation_median_ms",
-            "blink_median_ms",
-            "max_lookahead",
-        )
-        for name in positive:
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a finite number > 0, got {value}")
-        for name, (low, high) in (
-            ("rate_hz", RATE_RANGE_HZ),
-            ("px_per_degree", PX_PER_DEGREE_RANGE),
-        ):
-            if not low <= getattr(self, name) <= high:
-                raise ValueError(
-                    f"{name} must be in [{low:g}, {high:g}], got {getattr(self, name)}"
-                )
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ValueError(f"seed must be a whole number ≥ 0, got {self.seed!r}")
-        for name in ("p_guiding", "p_near", "p_tangent"):
-            if not 0 <= getattr(self, name) <= 1:
-                raise ValueError(f"{name} must be a probability in [0, 1]")
         if self.p_guiding + self.p_near > 1:
             raise ValueError("p_guiding + p_near must not exceed 1 (the rest are look-aheads)")
         if self.jitter_ms * 1e-3 * self.rate_hz > 0.2:

@@ -55,12 +55,8 @@ SOURCE = "eyelink"
 @dataclass(frozen=True)
 class EyeLinkImportConfig(ScreenImportConfig):
     markers: dict = field(default_factory=lambda: {"start": "start", "end": "end"})
-    eye: str = "mean"  # binocular samples: the mean of the valid eyes, or "left" / "right"
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        if self.eye not in ("mean", "left", "right"):
-            raise ValueError(f"eye must be 'mean', 'left' or 'right', got {self.eye!r}")
+    # Binocular samples: the mean of the valid eyes, or "left" / "right".
+    eye: str = field(default="mean", metadata={"choices": ("mean", "left", "right")})
 
 
 def _recording(block: Block, config: EyeLinkImportConfig, where: str) -> ScreenRecording:

@@ -31,7 +31,7 @@ frame pixels, sync markers, one trial per episode, nothing written until all are
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar
 
@@ -61,7 +61,8 @@ class OgamaImportConfig(ScreenImportConfig):
     # OGAMA records no screen size, so there is no player rectangle to fall back on.
     frame_rect: tuple | None = (0.0, 0.0, 96.0, 96.0)
     subject: str = ""  # "" = the only subject of the recording
-    event_time: str = "trial"  # "trial": TrialStartTime + EventTime; "absolute": EventTime
+    # "trial": TrialStartTime + EventTime; "absolute": EventTime as stored.
+    event_time: str = field(default="trial", metadata={"choices": ("trial", "absolute")})
 
     MARKER_FLAG: ClassVar[str] = "--marker-key"  # the CLI's name for markers (keys pressed)
 
@@ -77,8 +78,6 @@ class OgamaImportConfig(ScreenImportConfig):
             raise ValueError(f"episode_map names a trial twice: {self.episode_map}")
         object.__setattr__(self, "episode_map", episode_map)
         super().__post_init__()
-        if self.event_time not in ("trial", "absolute"):
-            raise ValueError(f"event_time must be 'trial' or 'absolute', got {self.event_time!r}")
 
 
 def read_recordings(path: str | Path, subject: str = "") -> tuple[list[OgamaRecording], str]:
