@@ -1,4 +1,4 @@
-"""``gazedrive reproduce``: the whole paper, from an empty folder to a report."""
+"""``gazedrive reproduce``: the whole paper, from an empty folder (or a user's dataset) to a report."""
 
 from __future__ import annotations
 
@@ -22,10 +22,21 @@ scales:
   paper    the paper's sizes: about 28,000 saliency frames, RoadSal batch 300, 3 seeds,
            the driving section for 3 seeds × 3 models (hours)
 
+your own recordings (--data DS): every stage after collect on a gazedrive dataset you
+recorded or imported (drive --human, collect, gaze import-*, gaze record-tobii). DS is not
+written to: OUT/data links its files. Its gaze is used where every episode has a stream
+(--gaze dataset), the synthetic model's where none has (--gaze synthetic); gaze on only some
+episodes is refused, naming them. The test episodes are the dataset's (every fifth), or
+--test-episodes. The camera is the dataset's. The report says the gaze source and how many
+frames had valid gaze; for a person's drives, Table 1 scores the models against the
+person's actions, and against the oracle's action for the same state beside them.
+
 examples:
   gazedrive reproduce --scale quick --out runs/quick
   gazedrive reproduce --out runs/repro            # default scale
   gazedrive reproduce --out runs/repro --workers 8  # 8 simulator processes, same results
+  gazedrive reproduce --data runs/me --test-episodes 4,9 --out runs/me_repro
+      # a lab's own drives (drive --human) with their recorded gaze
   gazedrive reproduce --out runs/repro --driving-models model1,model2,model3
       # the same run with the attention drivers' driving section too (~8 minutes more);
       # a finished run keeps its stages and adds only the new drivers' and those after
@@ -47,6 +58,25 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="how big a reproduction: data, epochs, seeds, tracks (below; default: default)",
     )
     p.add_argument("--out", default="runs/repro", help="output folder (default runs/repro)")
+    p.add_argument(
+        "--data",
+        metavar="DS",
+        help="reproduce from your own dataset DS instead of collecting one (above; the "
+        "scale still sets seeds, epochs and tracks)",
+    )
+    p.add_argument(
+        "--gaze",
+        choices=("auto", "dataset", "synthetic"),
+        help="--data: whose gaze the saliency stages learn: the dataset's streams, or the "
+        "synthetic model's (default auto: the dataset's if it has any)",
+    )
+    p.add_argument(
+        "--test-episodes",
+        type=_episodes,
+        metavar="I[,J...]",
+        help="--data: the held-out episodes Table 1 scores (default: the dataset's test "
+        "split, every fifth episode)",
+    )
     p.add_argument(
         "--camera",
         choices=("top", "hood"),
@@ -82,20 +112,51 @@ def _models(text: str) -> tuple[str, ...]:
         raise argparse.ArgumentTypeError(f"{exc} (comma-separated)") from None
 
 
+def _episodes(text: str) -> list[int]:
+    try:
+        values = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: expected episode indices, comma-separated (e.g. 4,9)"
+        ) from None
+    if not values or min(values) < 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected episode indices ≥ 0 (e.g. 4,9)")
+    return values
+
+
 def run(args: argparse.Namespace) -> int:
     import dataclasses
 
+    from gazedrive.errors import GazedriveError
     from gazedrive.reproduce.pipeline import reproduce
     from gazedrive.reproduce.scales import SCALES
 
     scale = SCALES[args.scale]
+    user = None
+    if args.data is None:
+        for flag, given in (("--gaze", args.gaze), ("--test-episodes", args.test_episodes)):
+            if given is not None:
+                raise GazedriveError(f"{flag} is for --data DS (a dataset of your own)")
+    else:
+        from gazedrive.data.info import DatasetInfo
+        from gazedrive.reproduce.user_data import plan_user_data
+
+        user = plan_user_data(args.data, args.gaze or "auto", args.test_episodes)
+        camera = DatasetInfo.read(user.source).camera
+        if args.camera and args.camera != camera:
+            raise GazedriveError(
+                f"--camera {args.camera}: {args.data} was recorded through the {camera} "
+                "camera, and every stage sees the dataset's camera"
+            )
+        scale = dataclasses.replace(scale, camera=camera)
+        print(f"data: {user.source} (gaze: {user.gaze})")
     if args.camera:
         scale = dataclasses.replace(scale, camera=args.camera)
     if args.driving_models:
         scale = dataclasses.replace(scale, driving_models=args.driving_models)
     if args.workers:
         scale = dataclasses.replace(scale, workers=args.workers)
-    timings = reproduce(scale, args.out, ray=args.ray)
+    timings = reproduce(scale, args.out, ray=args.ray, user=user)
     total = sum(t["seconds"] for t in timings.values())
     print(
         f"{args.out}: done ({total:.0f} s of stage time over all sittings, per stage in "

@@ -14,6 +14,7 @@ import numpy as np
 from gazedrive.data.reproduction import require_reproduction
 from gazedrive.errors import GazedriveError
 from gazedrive.io import atomic_write, read_json
+from gazedrive.report.data_summary import data_lines
 from gazedrive.report.document import Document
 from gazedrive.report.result_sections import (
     closed_loop_section,
@@ -52,7 +53,7 @@ def build_report(root: str | Path) -> Path:
     doc = Document("gazedrive reproduction report")
     intro(doc, root, results)
     doc.heading("Summary")
-    doc.bullets(summary_lines(results))
+    doc.bullets([*data_lines(root / "data"), *summary_lines(results)])
     offline_section(doc, results, figures)
     saliency_section(doc, results)
     closed_loop_section(doc, results, figures)

@@ -1,5 +1,9 @@
 """collect → gaze synth → sync → salmaps → train (per seed) → evaluate → video → report.
 
+With a user's dataset (``--data DS``: :mod:`gazedrive.reproduce.user_data`) the first two
+stages are ``dataset`` (DS linked in as OUT/data, its split set) and, only where the data has
+no gaze of its own, ``gaze synth``; everything after is the same.
+
 Layout of a reproduction folder::
 
     OUT/data/                 the dataset (episodes, gaze, sync, salmaps)
@@ -24,6 +28,7 @@ from gazedrive.io import write_json
 from gazedrive.parallel import require_ray
 from gazedrive.reproduce.scales import Scale, evaluation_sizes
 from gazedrive.reproduce.stages import Stage, run_stages
+from gazedrive.reproduce.user_data import UserData
 
 REPRODUCE_FILE = "reproduce.json"  # written first: it marks a folder as a reproduction
 
@@ -156,20 +161,43 @@ def _report(out: Path) -> None:
     build_report(out)
 
 
-def build_stages(scale: Scale, out: Path, ray: str | None = None) -> list[Stage]:
+def _data_stages(
+    scale: Scale, data: Path, base: dict, user: UserData | None, ray: str | None
+) -> list[Stage]:
+    """Where the data and its gaze come from: collect + the synthetic model, or the user's
+    dataset (+ the synthetic model only where asked or where the data has no gaze)."""
+    if user is None:
+        return [
+            Stage("collect", lambda: _collect(scale, data, ray), base),
+            Stage("gaze synth", lambda: _gaze(data), base),
+        ]
+    from gazedrive.reproduce.user_data import link_dataset
+
+    stages = [Stage("dataset", lambda: link_dataset(user, data), base)]
+    if user.gaze == "synthetic":
+        stages.append(Stage("gaze synth", lambda: _gaze(data), base))
+    return stages
+
+
+def build_stages(
+    scale: Scale, out: Path, ray: str | None = None, user: UserData | None = None
+) -> list[Stage]:
     """The stages of a reproduction; ``ray`` runs the simulator stages (collect, DAgger
     rollouts, closed loop) on a Ray cluster. It is no setting of a stage: the outputs are
-    the same, so a rerun with or without it resumes the same stages."""
+    the same, so a rerun with or without it resumes the same stages. ``user``: the
+    reproduction of a user's dataset instead of collected data."""
     data = out / "data"
     # What a stage's marker hashes: the scale less the workers (a speed setting: the same
     # outputs with any count), and less the driving models for every stage but evaluate →
     # report, so adding a model (--driving-models) runs only its own stages and the ones
-    # after, never the paper's training again.
+    # after, never the paper's training again. A user's dataset is hashed in (its files'
+    # fingerprint): a changed dataset reruns everything.
     every = {k: v for k, v in scale.to_dict().items() if k != "workers"}
+    if user is not None:
+        every = {**every, "data": user.to_dict()}
     base = {k: v for k, v in every.items() if k != "driving_models"}
     stages = [
-        Stage("collect", lambda: _collect(scale, data, ray), base),
-        Stage("gaze synth", lambda: _gaze(data), base),
+        *_data_stages(scale, data, base, user, ray),
         Stage("sync", lambda: _sync(data), base),
         Stage("salmaps", lambda: _salmaps(data), base),
     ]
@@ -193,28 +221,54 @@ def build_stages(scale: Scale, out: Path, ray: str | None = None) -> list[Stage]
     return stages
 
 
-def check_reproduction_folder(out: Path) -> None:
+def check_reproduction_folder(out: Path, user: UserData | None = None) -> None:
     """``out`` is new, empty or a reproduction (reproduce.json, written first, says so): the
-    stages would otherwise add data/, runs/ and stages/ to some other folder's files."""
+    stages would otherwise add data/, runs/ and stages/ to some other folder's files. A
+    reproduction continues only from the same kind of data: collected, or the same --data
+    folder (collect must never add episodes to a user's data, nor a user's data replace a
+    collected dataset)."""
     if out.exists() and not out.is_dir():
         raise GazedriveError(f"{out}: exists and is not a folder; choose another --out")
-    if out.is_dir() and not (out / REPRODUCE_FILE).is_file() and any(out.iterdir()):
+    record = out / REPRODUCE_FILE
+    if out.is_dir() and not record.is_file() and any(out.iterdir()):
         raise GazedriveError(
             f"{out}: exists and is not a reproduction (no {REPRODUCE_FILE}); choose another --out"
+        )
+    if not record.is_file():
+        return
+    from gazedrive.io import read_json
+
+    earlier = read_json(record, "the reproduction settings").get("data")
+    earlier_source = earlier.get("source") if isinstance(earlier, dict) else None
+    now_source = user.source if user else None
+    if earlier_source != now_source:
+        was = f"--data {earlier_source}" if earlier_source else "collected data (no --data)"
+        now = f"--data {now_source}" if now_source else "no --data"
+        raise GazedriveError(
+            f"{out}: a reproduction of {was}, continued with {now}; give the same data or "
+            "choose another --out"
         )
 
 
 def reproduce(
-    scale: Scale, out: str | Path, stream: TextIO | None = None, ray: str | None = None
+    scale: Scale,
+    out: str | Path,
+    stream: TextIO | None = None,
+    ray: str | None = None,
+    user: UserData | None = None,
 ) -> dict[str, dict]:
     """Run every stage not yet complete; return seconds per stage (also in OUT/timings.json).
-    ``ray`` (auto, an address or local) runs the simulator stages on a Ray cluster."""
+    ``ray`` (auto, an address or local) runs the simulator stages on a Ray cluster; ``user``
+    (:func:`gazedrive.reproduce.user_data.plan_user_data`) reproduces from a user's dataset."""
     if ray is not None:
         require_ray()
     out = Path(out)
-    check_reproduction_folder(out)
+    check_reproduction_folder(out, user)
     out.mkdir(parents=True, exist_ok=True)
-    write_json(out / REPRODUCE_FILE, {"scale": scale.to_dict()})
-    timings = run_stages(build_stages(scale, out, ray), out, stream=stream)
+    record = {"scale": scale.to_dict()}
+    if user is not None:
+        record["data"] = user.to_dict()
+    write_json(out / REPRODUCE_FILE, record)
+    timings = run_stages(build_stages(scale, out, ray, user), out, stream=stream)
     write_json(out / "timings.json", timings)
     return timings
