@@ -16,6 +16,8 @@ EPISODES_FILE = "episodes.parquet"
 FRAME_INDEX = "frame_index"
 TIMESTAMP = "timestamp"  # simulator clock, seconds since the episode started
 ACTION_COLUMNS = ("steer", "gas", "brake")  # the oracle's clean labels
+# A person's drive (drive --human) also records the oracle's action for the same state.
+ORACLE_ACTION_COLUMNS = ("oracle_steer", "oracle_gas", "oracle_brake")
 EXECUTED_COLUMNS = ("exec_steer", "exec_gas", "exec_brake")  # what the car received
 SPEED = "speed"  # the car's measured speed, world units/s (a driver input with speed_input)
 POSE_COLUMNS = ("x", "y", "heading", SPEED)

@@ -7,6 +7,7 @@ Needs Debian's ``xvfb`` and ``xdotool`` (``.ci/run`` installs them); skipped wit
 
 from __future__ import annotations
 
+import json
 import os
 import select
 import shutil
@@ -162,3 +163,64 @@ def test_a_person_drives_the_hood_camera_in_an_x_window(display, tmp_path):
     assert not valid[-3:].any()  # over the strip at the end
     frame_samples = (valid & (stream.x == expected[0][0])).sum()
     assert frame_samples >= 0.8 * 1.4 * 50  # one per frame while looking there
+
+
+def drive_briefly(env: dict, out: Path, seed: int, look: tuple[int, int]) -> str:
+    """One short scripted drive into ``out`` (gas, a left turn, Esc), looking at ``look``."""
+    command = [sys.executable, "-m", "gazedrive.cli", "drive", "--human", "--camera", "hood"]
+    command += ["--frame-size", "96", "--scale", "4", "--out", str(out), "--seed", str(seed)]
+    xdotool(env, "mousemove", "--sync", "0", "0")
+    drive = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    try:
+        window = window_of(env, drive.pid, drive)
+        time.sleep(1.0)
+        xdotool(env, "mousemove", "--sync", "--window", window, *map(str, look))
+        xdotool(env, "keydown", "Up")
+        time.sleep(1.5)
+        xdotool(env, "keydown", "Left")
+        time.sleep(0.3)
+        xdotool(env, "keyup", "Left")
+        time.sleep(0.7)
+        xdotool(env, "keyup", "Up")
+        xdotool(env, "key", "Escape")
+        output = drive.communicate(timeout=20)[0].decode()
+    finally:
+        if drive.poll() is None:
+            drive.kill()
+            drive.wait()
+    assert drive.returncode == 0, output
+    return output
+
+
+@pytest.mark.slow
+def test_two_human_drives_reproduce_to_a_report(display, tmp_path, capsys):
+    """A person's two drives (mouse gaze) into one dataset, then `reproduce --data` on them
+    at the test scale: every stage runs on the person's data, to a report that says so."""
+    from gazedrive.cli import main
+
+    out = tmp_path / "me"
+    src = str(Path(gazedrive.__file__).resolve().parents[1])
+    env = {**os.environ, "DISPLAY": display, "SDL_AUDIODRIVER": "dummy"}
+    env.pop("SDL_VIDEODRIVER", None)
+    env["PYTHONPATH"] = os.pathsep.join([src, env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    assert "episode 0 written" in drive_briefly(env, out, 3, (200, 150))
+    assert "episode 1 written" in drive_briefly(env, out, 8, (120, 180))  # appended
+    assert DatasetReader(out).episode_indices() == [0, 1]
+
+    repro = tmp_path / "repro"
+    argv = ["reproduce", "--scale", "test", "--data", str(out), "--out", str(repro)]
+    assert main(argv) == 2  # two episodes, neither is every fifth: no test episode
+    assert "no test episode" in capsys.readouterr().err
+    assert main([*argv, "--test-episodes", "1"]) == 0
+    report = (repro / "report" / "report.md").read_text()
+    summary = report.split("## Summary")[1].split("##")[0]
+    assert "2 episodes driven by a person through the hood camera" in summary
+    assert "the mouse pointer (a gaze proxy) on episode(s) 0, 1" in summary
+    assert "test episodes 1" in summary
+    # The labels are the person's: Table 1 also scores the models against the oracle.
+    assert "vs oracle: mean" in report
+    results = json.loads((repro / "eval" / "results.json").read_text())
+    model1 = results["offline"]["table"]["Model1"]["per_seed"][0]
+    assert model1["oracle_mean"] != model1["mean"]
+    run = json.loads((repro / "runs" / "seed_0" / "model1" / "config.json").read_text())
+    assert run["episodes"] == {"fit": [0], "val": [0]}  # one training episode validates too

@@ -25,7 +25,12 @@ counts as not looking), as SALICON used mouse tracking in place of an eye tracke
 episode's label columns steer/gas/brake are YOUR action; the oracle's action for the same
 state is stored as oracle_steer/gas/brake. More drives into the same --out add episodes
 (same camera and frame size).
+--tobii records a Tobii Pro eye tracker as the gaze instead (the window opens full screen,
+the view at its top-left corner, so the tracker's display coordinates map to frame pixels;
+markers start/end on the tracker's clock when the first and last frames appear; Tobii Pro
+SDK: pip install 'gazedrive[tobii]'). A dataset keeps one gaze source: mouse or tobii.
 Then: gazedrive sync runs/me && gazedrive salmaps runs/me
+  or: gazedrive reproduce --data runs/me --out runs/me_repro   (README: "Your own recordings")
 
   gazedrive drive --model runs/repro/runs/seed_0/model2 --video model2.mp4
 watches a trained driver (Model1/2/3 run folder) drive a held-out track (default seed
@@ -94,6 +99,17 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=positive_int,
         help="--human: window pixels per frame pixel (default: a view of about 576 px, 6 at 96 px)",
     )
+    p.add_argument(
+        "--tobii",
+        action="store_true",
+        help="--human: record a Tobii Pro eye tracker as the gaze, not the mouse (full screen)",
+    )
+    p.add_argument(
+        "--tobii-serial",
+        default="",
+        metavar="SERIAL",
+        help="--tobii: the tracker's serial number (default: the first found)",
+    )
     p.set_defaults(func=run, writes=lambda args: args.out if args.human else None)
 
 
@@ -108,6 +124,8 @@ def run(args: argparse.Namespace) -> int:
         raise GazedriveError("--video-every needs --video FILE")
     if args.out:
         raise GazedriveError("--out is for --human (a dataset); --model writes only --video FILE")
+    if args.tobii or args.tobii_serial:
+        raise GazedriveError("--tobii is for --human (a person's gaze while driving)")
     if args.video:
         from gazedrive.data.video import video_format
 
@@ -180,20 +198,38 @@ def run_human(args: argparse.Namespace) -> int:
         raise GazedriveError("the top-down camera renders 96×96 only; use --camera hood")
     if size * scale > 4096:
         raise GazedriveError(f"--scale {scale} makes a {size * scale}-px view; at most 4096")
+    if args.tobii_serial and not args.tobii:
+        raise GazedriveError("--tobii-serial needs --tobii")
+    tracker, sdk = None, None
+    if args.tobii:
+        from gazedrive.gaze.live.tobii import find_tracker, load_sdk
+
+        sdk = load_sdk()  # before a window opens: a missing SDK is one line, not a flash
+        device = find_tracker(sdk, args.tobii_serial)
     view = HumanView(camera, size, scale)
-    screen = open_window(view.window_size)
-    index = record_human_episode(
-        Path(args.out),
-        args.seed,
-        screen,
-        scale,
-        args.max_steps,
-        args.episode,
-        camera=camera,
-        frame_size=size,
-    )
+    screen = open_window(view.window_size, fullscreen=args.tobii)
+    try:
+        if args.tobii:
+            from gazedrive.gaze.live.tobii import TobiiRecorder
+
+            tracker = TobiiRecorder(device, view.rect_on_display(screen.get_size()), (size, size))
+        index = record_human_episode(
+            Path(args.out),
+            args.seed,
+            screen,
+            scale,
+            args.max_steps,
+            args.episode,
+            camera=camera,
+            frame_size=size,
+            tracker=tracker,
+        )
+    finally:
+        import pygame
+
+        pygame.display.quit()
     print(
-        f"{args.out}: episode {index} written with its mouse gaze stream "
-        f"({camera} camera, {size}×{size} frames, window {view.view_size} px)"
+        f"{args.out}: episode {index} written with its {'Tobii' if args.tobii else 'mouse'} "
+        f"gaze stream ({camera} camera, {size}×{size} frames, window {view.view_size} px)"
     )
     return 0

@@ -126,6 +126,7 @@ def _episodes(text: str) -> list[int]:
 
 def run(args: argparse.Namespace) -> int:
     import dataclasses
+    import sys
 
     from gazedrive.errors import GazedriveError
     from gazedrive.reproduce.pipeline import reproduce
@@ -139,9 +140,17 @@ def run(args: argparse.Namespace) -> int:
                 raise GazedriveError(f"{flag} is for --data DS (a dataset of your own)")
     else:
         from gazedrive.data.info import DatasetInfo
-        from gazedrive.reproduce.user_data import plan_user_data
+        from gazedrive.reproduce.user_data import held_out_tracks_driven, plan_user_data
 
         user = plan_user_data(args.data, args.gaze or "auto", args.test_episodes)
+        seen = held_out_tracks_driven(user)
+        if seen:
+            print(
+                f"note: episode(s) {', '.join(map(str, seen))} of {args.data} drove track seeds "
+                "the closed loop holds out (900000 and up): those tracks are not unseen by "
+                "the drivers, so their closed-loop scores flatter them",
+                file=sys.stderr,
+            )
         camera = DatasetInfo.read(user.source).camera
         if args.camera and args.camera != camera:
             raise GazedriveError(

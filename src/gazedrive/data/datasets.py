@@ -8,7 +8,9 @@ the hot path: a batch is one ``index_select`` per tensor.
 Splits are by episode. Episodes whose split is ``"test"`` are never loaded by training;
 the other ("train") episodes are divided 80/20 into fit and validation episodes by a
 fixed, seeded shuffle of their indices (``split_seed``, independent of the training seed, so
-every model trained on one dataset validates on the same episodes).
+every model trained on one dataset validates on the same episodes). A dataset with a single
+non-test episode (a person's first two drives, one held out) fits and validates on that one
+episode: its validation loss is then a training loss, and the run's ``episodes`` say so.
 
 Saliency maps are read from ``<root>/salmaps/<hash>/`` (docs/FORMAT.md) by
 :class:`gazedrive.data.salmaps.SalmapsReader`.
@@ -39,11 +41,12 @@ def split_episodes(
 ) -> tuple[list[int], list[int]]:
     """(fit, validation) episode indices from the non-test episodes; never the test split."""
     candidates = sorted(reader.episode_indices(constants.SPLIT_TRAIN))
-    if len(candidates) < 2:
+    if not candidates:
         raise GazedriveError(
-            f"{reader.root}: training needs at least 2 non-test episodes (one to fit, one to "
-            f"validate), found {len(candidates)}; collect more episodes"
+            f"{reader.root}: training needs a non-test episode, found none; collect more episodes"
         )
+    if len(candidates) == 1:
+        return candidates, candidates
     n_val = min(max(1, round(val_fraction * len(candidates))), len(candidates) - 1)
     order = np.random.default_rng(split_seed).permutation(len(candidates))
     val = sorted(candidates[i] for i in order[:n_val])

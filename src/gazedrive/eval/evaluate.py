@@ -119,7 +119,10 @@ def offline(reader: DatasetReader, runs: dict[int, dict[str, Path]], test: list[
             if folder in r
         ]
         if per_seed:
-            table[name] = {"per_seed": per_seed, "ci": _ci_rows(per_seed, (*ACTIONS, "mean"))}
+            keys = (*ACTIONS, "mean")
+            if all("oracle_mean" in r for r in per_seed):  # a person's labels: + the oracle's
+                keys += tuple(f"oracle_{k}" for k in keys)
+            table[name] = {"per_seed": per_seed, "ci": _ci_rows(per_seed, keys)}
     paired = {}
     if "Model1" in table:
         base = {r["seed"]: r["mean"] for r in table["Model1"]["per_seed"]}

@@ -67,7 +67,24 @@ def evaluate_run(
     # channels_last weights: the frames arrive so (a permuted NHWC view); 1.2x faster here.
     pipeline = Pipeline.from_run(run).to(memory_format=torch.channels_last)
     info = RunInfo.read(run)
+    episodes = list(episodes)
     predicted, target = predict_episodes(
-        pipeline, reader, list(episodes), maps_of=lambda i: episode_maps(info, reader, i)
+        pipeline, reader, episodes, maps_of=lambda i: episode_maps(info, reader, i)
     )
-    return {**mse_table(predicted, target), "frames": len(target)}
+    row = {**mse_table(predicted, target), "frames": len(target)}
+    oracle = oracle_actions(reader, episodes)
+    if oracle is not None:
+        row.update({f"oracle_{k}": v for k, v in mse_table(predicted, oracle).items()})
+    return row
+
+
+def oracle_actions(reader: DatasetReader, episodes: list[int]) -> np.ndarray | None:
+    """The oracle's action for each frame's state, (N, 3), where every episode recorded it
+    beside a person's action (``drive --human``); None otherwise. With a person's labels,
+    Table 1 measures imitation of that person; this second target says how far the models
+    are from the expert the simulator can give for the same states."""
+    columns = list(constants.ORACLE_ACTION_COLUMNS)
+    tables = [reader.load_table(i) for i in episodes]
+    if not tables or not all(set(columns) <= set(t.columns) for t in tables):
+        return None
+    return np.concatenate([t[columns].to_numpy(np.float32) for t in tables])

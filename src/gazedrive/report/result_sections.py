@@ -9,6 +9,7 @@ from gazedrive.report.document import Document
 from gazedrive.report.verdicts import beats_mean_map, ci_text
 
 MODELS = ("Model1", "Model2", "Model3")
+ACTIONS = ("steer", "gas", "brake")
 
 
 def offline_section(doc: Document, results: dict, figures: Path) -> None:
@@ -34,6 +35,19 @@ def offline_section(doc: Document, results: dict, figures: Path) -> None:
         f"Test episodes {results['offline']['test_episodes']}. The paper's numbers come from "
         "Deepdrive and are not comparable in absolute terms; the ordering is what can be compared."
     )
+    versus_oracle = [
+        [name, *(ci_text(table[name]["ci"][f"oracle_{k}"]) for k in ("mean", *ACTIONS))]
+        for name in MODELS
+        if name in table and "oracle_mean" in table[name]["ci"]
+    ]
+    if versus_oracle:
+        doc.paragraph(
+            "The labels above are a person's actions (the test episodes were driven by hand): "
+            "the MSE says how closely each model imitates that person. Against the oracle's "
+            "action for the same states (recorded beside the person's), the same predictions "
+            "score:"
+        )
+        doc.table(["model", "vs oracle: mean", "steer", "gas", "brake"], versus_oracle)
     paired = results["offline"]["paired"]
     if paired:
         doc.table(

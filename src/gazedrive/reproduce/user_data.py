@@ -181,3 +181,16 @@ def _set_split(root: Path, test: set[int]) -> None:
         with atomic_path(path) as tmp:
             pq.write_table(table, tmp)
     rebuild_index(root)
+
+
+def held_out_tracks_driven(plan: UserData) -> list[int]:
+    """Episodes of the dataset that drove a track the closed loop holds out (seeds from
+    :data:`gazedrive.eval.closed_loop.HELD_OUT_SEED_BASE`): their closed-loop scores would
+    not be on unseen tracks."""
+    from gazedrive.eval.closed_loop import HELD_OUT_SEED_BASE
+
+    index = DatasetReader(plan.source).episodes
+    if "seed" not in index:
+        return []
+    driven = index[index["seed"] >= HELD_OUT_SEED_BASE]
+    return sorted(int(i) for i in driven[constants.EPISODE_INDEX])

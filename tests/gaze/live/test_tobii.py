@@ -135,3 +135,58 @@ def test_record_tobii_plays_an_episode_and_its_gaze_syncs(tiny_dataset, tmp_path
     np.testing.assert_allclose(
         points.loc[1:, ["x", "y"]], np.tile([24.0, 72.0], (149, 1)), atol=1e-3
     )
+
+
+def test_a_person_drives_while_the_tracker_records(tmp_path):
+    """drive --human --tobii without the device: the loop runs the real simulator and real
+    pygame; the SDK-shaped tracker delivers one sample per displayed frame (as the SDK's
+    thread would, at 50 Hz here), looking at one point of the view and then another."""
+    import pygame
+
+    from gazedrive.data.reader import DatasetReader
+    from gazedrive.gaze.live.mouse import record_human_episode
+    from gazedrive.gaze.live.window import HumanView
+
+    size, scale = 96, 4
+    view = HumanView("hood", size, scale)
+    display = (1280, 800)  # the full-screen window; the view at its top-left corner
+    rect = view.rect_on_display(display)
+    assert rect == (0.0, 0.0, 384 / 1280, 384 / 800)
+    tracker = SdkShapedTracker()
+    recorder = TobiiRecorder(tracker, rect, (size, size), stream_id=GAZE, clock=tracker.clock)
+    # Display point (0.15, 0.24) is frame pixel (0.15 · 1280 / 4, 0.24 · 800 / 4) = (48, 48).
+    look = [(0.15, 0.24)] * 20 + [(0.05, 0.12)] * 20  # then (16, 24)
+    shown = {"n": 0}
+
+    def events() -> list:
+        point = look[min(shown["n"], len(look) - 1)]
+        tracker.emit(point, point, dt_us=20_000)  # a sample, then the frame is shown
+        shown["n"] += 1
+        return pygame.event.get()
+
+    pygame.display.init()
+    try:
+        screen = pygame.display.set_mode(view.window_size)
+        out = tmp_path / "me"
+        index = record_human_episode(
+            out, 2, screen, scale, max_steps=40, tracker=recorder, events=events, realtime=False
+        )
+        assert tracker.callbacks == {}  # unsubscribed when the drive ended
+        with pytest.raises(GazedriveError, match="hold gaze of another source"):
+            record_human_episode(out, 3, screen, scale, max_steps=5, events=pygame.event.get)
+    finally:
+        pygame.display.quit()
+    stream = read_stream(out, index)
+    assert stream.source == "tobii" and stream.extra["driven_live"] is True
+    assert len(stream) == 40 and set(stream.markers) == {"start", "end"}
+    # "start" at the first frame (after its sample), "end" at the last: 39 frames later.
+    assert stream.markers["end"] - stream.markers["start"] == pytest.approx(39 * 0.02)
+    assert json.loads((out / "gaze" / "config.json").read_text())["config"] == "TobiiLiveConfig"
+    info = json.loads((out / "meta" / "info.json").read_text())
+    assert info["drive"] == {"driver": "human", "gaze": "tobii"}
+    # Synced onto the frames: the first 20 frames see (48, 48), the last 20 (16, 24).
+    sync_dataset(out, SyncConfig(), progress=False)
+    points = load_sync(out, SyncConfig().config_hash(), index)
+    assert len(points) == len(DatasetReader(out).load_table(index)) == 40
+    np.testing.assert_allclose(points[["x", "y"]].to_numpy()[2:19], [[48.0, 48.0]] * 17, atol=1e-3)
+    np.testing.assert_allclose(points[["x", "y"]].to_numpy()[-1], [16.0, 24.0], atol=1e-3)

@@ -21,17 +21,25 @@ the speed strip, off the window, not yet moved) is invalid. Markers
 the frames' display times (:func:`gazedrive.gaze.live.mouse.mouse_stream`) so a frame rate that dips below 50 fps does not
 bend the clock.
 
+With an eye tracker (``drive --human --tobii``: a :class:`~gazedrive.gaze.live.tobii.TobiiRecorder`
+passed as ``tracker``) the tracker's samples are the gaze instead of the pointer: the
+recorder is subscribed for the drive, "start" is marked on the tracker's clock when the first
+frame appears and "end" when the last one does, and the stream is the tracker's (source
+"tobii"), written as ``gaze record-tobii`` writes one.
+
 The loop takes its events from a callable (``pygame.event.get`` by default), so tests drive
 it headless with ``SDL_VIDEODRIVER=dummy`` by posting real pygame events.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -45,7 +53,10 @@ from gazedrive.sim.cameras import make_camera
 from gazedrive.sim.oracle import PurePursuitOracle
 from gazedrive.sim.recorder import EpisodeRecorder
 
-ORACLE_COLUMNS = ("oracle_steer", "oracle_gas", "oracle_brake")
+if TYPE_CHECKING:  # annotations only: the Tobii recorder is imported where one is used
+    from gazedrive.gaze.live.tobii import TobiiRecorder
+
+ORACLE_COLUMNS = constants.ORACLE_ACTION_COLUMNS
 
 
 @dataclass(frozen=True)
@@ -141,11 +152,13 @@ def drive_human(
     realtime: bool = True,
     camera: str = "hood",
     frame_size: int = 96,
+    tracker: TobiiRecorder | None = None,
 ) -> tuple[Episode, GazeStream]:
     """One human drive on track ``seed`` through ``camera``: the episode (frames
-    ``frame_size`` square) and its mouse gaze stream (frame pixels). ``screen`` (a pygame
-    display of :attr:`HumanView.window_size`, or None) shows the view ``scale`` window
-    pixels per frame pixel."""
+    ``frame_size`` square) and its gaze stream (frame pixels): the mouse's, or the eye
+    tracker's where ``tracker`` is given. ``screen`` (a pygame display of
+    :attr:`HumanView.window_size`, or None) shows the view ``scale`` window pixels per frame
+    pixel."""
     import pygame
 
     view = HumanView(camera, frame_size, scale)
@@ -153,18 +166,20 @@ def drive_human(
     track = sim.track()
     inputs = KeyboardMouse(view.to_frame)
     recorder = EpisodeRecorder(ORACLE_COLUMNS)
-    display, lap = _drive_loop(
-        sim,
-        view,
-        frame,
-        screen,
-        inputs,
-        PurePursuitOracle(track),
-        recorder,
-        events or pygame.event.get,
-        clock,
-        realtime,
-    )
+    with tracker if tracker is not None else contextlib.nullcontext():
+        display, lap = _drive_loop(
+            sim,
+            view,
+            frame,
+            screen,
+            inputs,
+            PurePursuitOracle(track),
+            recorder,
+            events or pygame.event.get,
+            clock,
+            realtime,
+            tracker,
+        )
     tiles = sim.tiles_visited() if hasattr(sim, "tiles_visited") else 0
     episode = recorder.episode(
         track,
@@ -178,7 +193,11 @@ def drive_human(
         labels="steer/gas/brake = the human's keyboard action; oracle_* = the oracle's, "
         "for reference",
     )
-    stream = mouse_stream(inputs.samples, display, sim.fps, scale)
+    if tracker is None:
+        stream = mouse_stream(inputs.samples, display, sim.fps, scale)
+    else:
+        stream = tracker.to_stream()
+        stream.extra["driven_live"] = True  # not a replay (gaze record-tobii's)
     stream.extra.update(view_size=view.view_size, frame_size=frame_size)
     return episode, stream
 
@@ -194,9 +213,12 @@ def _drive_loop(
     events: Callable[[], list],
     clock: Callable[[], float],
     realtime: bool,
+    tracker: TobiiRecorder | None = None,
 ) -> tuple[list[float], bool]:
     """Drive until the episode ends or the human quits, recording every step (the human's
-    action, the oracle's for reference); returns the display times and whether a lap ended."""
+    action, the oracle's for reference); returns the display times and whether a lap ended.
+    A ``tracker`` gets "start" at the first frame shown and "end" at every later one (the
+    last frame's is the one kept)."""
     import pygame
 
     ticker = pygame.time.Clock()
@@ -207,6 +229,8 @@ def _drive_loop(
         if screen is not None:
             view.show(screen, sim, frame, car.speed)
         shown = clock()
+        if tracker is not None:
+            tracker.mark("end" if display else "start")
         display.append(shown)
         inputs.sample(shown)
         decision = oracle.act(car)
@@ -232,10 +256,11 @@ def record_human_episode(
     episode: int | None = None,
     camera: str = "hood",
     frame_size: int = 96,
+    tracker: TobiiRecorder | None = None,
     **loop_kw,
 ) -> int:
-    """Drive once through ``camera`` and add the episode (and its mouse stream) to dataset
-    ``out``, whose info.json is written as ``collect`` writes it."""
+    """Drive once through ``camera`` and add the episode (and its gaze stream: the mouse's,
+    or ``tracker``'s) to dataset ``out``, whose info.json is written as ``collect`` writes it."""
     from gazedrive.data.folders import episode_indices_in
     from gazedrive.data.info import DatasetInfo
     from gazedrive.data.writer import DatasetWriter, rebuild_index, write_episode
@@ -246,7 +271,8 @@ def record_human_episode(
     info = out / constants.META_DIR / constants.INFO_FILE
     if out.exists() and any(out.iterdir()) and not info.is_file():
         raise GazedriveError(f"{out}: exists and is not a gazedrive dataset")
-    wanted = simulator_info(camera, frame_size, drive={"driver": "human", "gaze": "mouse"})
+    gaze = "mouse" if tracker is None else "tobii"
+    wanted = simulator_info(camera, frame_size, drive={"driver": "human", "gaze": gaze})
     if info.is_file():
         have = DatasetInfo.read(out)
         if (have.camera, have.frame_shape) != (wanted.camera, wanted.frame_shape):
@@ -260,12 +286,24 @@ def record_human_episode(
     if index in done:
         raise GazedriveError(f"{out}: episode {index} already exists; choose another --episode")
     refuse_existing(out, [index], overwrite=False)
-    gaze_config = MouseGazeConfig()
+    if tracker is None:
+        gaze_config: StageConfig = MouseGazeConfig()
+    else:
+        from gazedrive.gaze.live.tobii import TobiiLiveConfig
+
+        gaze_config = TobiiLiveConfig()
     refuse_mixed_sources(out, [index], gaze_config)
     sim = HumanView(camera, frame_size, scale).simulator(max_steps)
     try:
         ep, stream = drive_human(
-            sim, seed, screen, scale, camera=camera, frame_size=frame_size, **loop_kw
+            sim,
+            seed,
+            screen,
+            scale,
+            camera=camera,
+            frame_size=frame_size,
+            tracker=tracker,
+            **loop_kw,
         )
     finally:
         sim.close()

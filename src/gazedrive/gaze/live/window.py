@@ -20,6 +20,7 @@ import dataclasses
 
 import numpy as np
 
+from gazedrive.errors import GazedriveError
 from gazedrive.sim.cameras import CameraView, make_camera
 from gazedrive.sim.env import CarRacingSimulator
 from gazedrive.sim.hood_camera import HoodRenderer
@@ -58,6 +59,18 @@ class HumanView:
     @property
     def window_size(self) -> tuple[int, int]:
         return self.view_size, self.view_size + STRIP_PX
+
+    def rect_on_display(self, screen_size: tuple[int, int]) -> tuple[float, float, float, float]:
+        """Where the view lies on a full-screen window of ``screen_size`` (it is drawn at the
+        top-left corner): left, top, width, height in normalised display coordinates, as an
+        eye tracker's display area gives gaze (Tobii Pro: (0, 0) top-left, (1, 1) bottom-right)."""
+        width, height = screen_size
+        if self.window_size[0] > width or self.window_size[1] > height:
+            raise GazedriveError(
+                f"the {self.window_size[0]}×{self.window_size[1]} view does not fit the "
+                f"{width}×{height} display; choose a smaller --scale"
+            )
+        return 0.0, 0.0, self.view_size / width, self.view_size / height
 
     def simulator(self, max_steps: int) -> CarRacingSimulator:
         return self.recorded.simulator(max_steps)
