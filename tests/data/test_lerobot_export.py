@@ -1,7 +1,8 @@
 """The LeRobot export, read back with pyarrow, pandas and ffmpeg against the dataset it came from.
 
 LeRobot's own loader is not run here: lerobot needs torchvision, and torchvision's wheel for
-this torch (2.13, CPU build) needs a CUDA torch, which is not installed (nor allowed) here.
+this torch (2.13, CPU build) needs a CUDA torch, which is not installed (nor allowed) here
+(a one-off check by hand with lerobot 0.4.4 is described in gazedrive.data.lerobot_export).
 The tests check the layout LeRobot's source documents instead (v3.0, lerobot 0.6.2, commit
 7427f31: ``meta/info.json``'s fields and feature schema, the parquet types HF datasets gives
 each feature shape, ``meta/episodes`` and ``meta/tasks.parquet`` as LeRobot's metadata

@@ -45,6 +45,14 @@ every ``dataset fps / fps``-th frame (it must divide evenly). LeRobot numbers ep
 0..n-1: the train episodes come first, then the test ones (each in gazedrive's order), so
 ``splits`` are two ranges; ``gazedrive/episode_index`` keeps the original number.
 
+Checked against LeRobot: the tests (tests/data/test_lerobot_export.py) read the export with
+pyarrow, pandas and ffmpeg against the layout LeRobot's source documents, because LeRobot's
+loader cannot run in gazedrive's environment (it imports torchvision, whose wheel for this
+CPU torch needs a CUDA torch). Once, by hand, in a throwaway virtualenv: lerobot 0.4.4's
+``LeRobotDataset`` loaded both an image and a video export (every frame, ``delta_timestamps``,
+a DataLoader batch), with torchvision replaced by a stub giving ``transforms.ToTensor`` and,
+for video, its decoder by a pure-PyAV one with LeRobot main's seek and 1e-4 s tolerance rule.
+
 Nothing is written under OUT until everything is: the export is built in a ``.tmp-*`` folder
 beside OUT and renamed into place. An OUT that exists and is not empty is refused.
 """
@@ -200,7 +208,8 @@ def export_lerobot(
     tmp.mkdir()
     data = _DataFiles(tmp)
     video = _VideoFiles(tmp, image_key, width, height, fps, codec, exe) if codec else None
-    rows: list[dict[str, Any]] = []
+    rows: list[dict[str, Any]] = []  # meta/episodes, one per episode
+    stats: list[dict[str, Stats]] = []  # ... and their stats, merged for meta/stats.json
     try:
         total = 0
         for new_index, (episode, split) in enumerate(
@@ -215,27 +224,19 @@ def export_lerobot(
                 **data.write(pa.table(columns)),
                 "dataset_from_index": total,
                 "dataset_to_index": total + ep.length,
+                **(video.write(ep.frames) if video is not None else {}),
+                "meta/episodes/chunk_index": 0,
+                "meta/episodes/file_index": 0,
+                "gazedrive/episode_index": episode,
+                "gazedrive/split": split,
             }
-            if video is not None:
-                row.update(video.write(ep.frames))
-            row["meta/episodes/chunk_index"] = 0
-            row["meta/episodes/file_index"] = 0
-            row["gazedrive/episode_index"] = episode
-            row["gazedrive/split"] = split
-            stats = _episode_stats(ep, columns, image_key, gaze is not None)
-            for key, value in as_json(stats).items():
-                for name, numbers in value.items():
-                    row[f"stats/{key}/{name}"] = numbers
-            if gaze is not None and GAZE_POINT not in stats:  # no valid gaze: null stats
-                for name in ("min", "max", "mean", "std", "count", *QUANTILE_KEYS):
-                    row[f"stats/{GAZE_POINT}/{name}"] = None
-            row["_stats"] = stats
-            rows.append(row)
+            stats.append(_episode_stats(ep, columns, image_key, gaze is not None))
+            rows.append({**row, **_stats_columns(stats[-1], features)})
             total += ep.length
         data.close()
         if video is not None:
             video.close()
-        _write_meta(tmp, rows, features, fps, total, config.task, info.env_id, splits)
+        _write_meta(tmp, rows, stats, features, fps, config.task, info.env_id, splits)
         _write_json(
             tmp / GAZEDRIVE_PATH,
             {
@@ -253,7 +254,7 @@ def export_lerobot(
             },
         )
         os.replace(tmp, out)  # an empty OUT folder is replaced too (rename(2) allows it)
-    except BaseException:
+    except BaseException:  # Ctrl-C included: no half-built folder stays behind
         data.abort()
         if video is not None:
             video.abort()
@@ -262,7 +263,7 @@ def export_lerobot(
     return LeRobotExport(
         out=out,
         episodes=len(rows),
-        frames=total,
+        frames=sum(r["length"] for r in rows),
         fps=fps,
         stride=stride,
         image_key=image_key,
@@ -476,6 +477,17 @@ def _episode_stats(
     return stats
 
 
+def _stats_columns(stats: dict[str, Stats], features: dict[str, Any]) -> dict[str, Any]:
+    """An episode's stats as meta/episodes columns ``stats/<feature>/<stat>``; a feature
+    without stats in this episode (gaze.point where no frame has valid gaze) gets nulls."""
+    columns: dict[str, Any] = {}
+    for key in features:
+        numbers = as_json({key: stats[key]})[key] if key in stats else None
+        for name in ("min", "max", "mean", "std", "count", *QUANTILE_KEYS):
+            columns[f"stats/{key}/{name}"] = numbers[name] if numbers else None
+    return columns
+
+
 def _next_file(chunk: int, file: int) -> tuple[int, int]:
     """The file after ``chunk-<chunk>/file-<file>``: CHUNKS_SIZE files per chunk folder."""
     return (chunk + 1, 0) if file == CHUNKS_SIZE - 1 else (chunk, file + 1)
@@ -560,33 +572,33 @@ class _VideoFiles:
 def _write_meta(
     root: Path,
     rows: list[dict[str, Any]],
+    stats: list[dict[str, Stats]],
     features: dict[str, dict[str, Any]],
     fps: int,
-    total: int,
     task: str,
     robot_type: str,
     splits: dict[str, str],
 ) -> None:
     # A feature without stats in any episode (gaze.point where no frame has valid gaze) has
     # none in stats.json either.
-    stats = {
-        key: merge_stats([r["_stats"][key] for r in rows if key in r["_stats"]])
+    merged = {
+        key: merge_stats([s[key] for s in stats if key in s])
         for key in features
-        if any(key in r["_stats"] for r in rows)
+        if any(key in s for s in stats)
     }
-    episodes = pa.Table.from_pylist([{k: v for k, v in r.items() if k != "_stats"} for r in rows])
+    episodes = pa.Table.from_pylist(rows)
     path = root / EPISODES_PATH.format(chunk_index=0, file_index=0)
     path.parent.mkdir(parents=True, exist_ok=True)
     pq.write_table(episodes, path, compression="snappy")
     # LeRobot reads tasks with pandas: the task text is the frame's index, named "task".
     tasks = pd.DataFrame({"task_index": [0]}, index=pd.Index([task], name="task"))
     tasks.to_parquet(root / TASKS_PATH)
-    _write_json(root / "meta/stats.json", as_json(stats))
+    _write_json(root / "meta/stats.json", as_json(merged))
     info = {
         "codebase_version": CODEBASE_VERSION,
         "robot_type": robot_type,
         "total_episodes": len(rows),
-        "total_frames": total,
+        "total_frames": sum(r["length"] for r in rows),
         "total_tasks": 1,
         "chunks_size": CHUNKS_SIZE,
         "data_files_size_in_mb": DATA_FILES_SIZE_IN_MB,
