@@ -341,7 +341,7 @@ def test_frame_is_the_rounded_block_mean_of_the_supersampled_image(drive, supers
     renderer = HoodRenderer(camera, supersample=supersample)
     frame = renderer.render(road_poly, bg, grass, (x, y), h)
     s = supersample
-    big = np.asarray(renderer._image).astype(np.int64)
+    big = renderer.supersampled().astype(np.int64)
     blocks = big.reshape(camera.height, s, camera.width, s, 3).sum((1, 3))
     np.testing.assert_array_equal(frame, (blocks + (s * s) // 2) // (s * s))
 

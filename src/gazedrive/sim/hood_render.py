@@ -13,15 +13,22 @@ behind the near plane, beyond the draw distance or outside a side/bottom plane o
 culled. Polygons within a guard band around the frame are drawn as they are; the few that
 reach behind the near plane or far outside the frame (the ones around the car) are clipped
 against the near, side and bottom planes first, which keeps a tile under the car correct and
-the rasteriser's work bounded. PIL's ImageDraw fills the polygons on an image
-``supersample`` times the frame size, and the frame is the mean of each s × s block
-(antialiasing). PIL rather than pygame.draw: pygame rounds vertices to whole pixels and
-overhangs slanted edges by up to a pixel; PIL's edges land within about a third of a
-(sub-)pixel of the exact ones, at about 2 µs per polygon.
+the rasteriser's work bounded. The polygons are filled with PIL's ImageDraw fill rule on an
+image ``supersample`` times the frame size, and the frame is the mean of each s × s block
+(antialiasing). PIL's rule rather than pygame.draw's: pygame rounds vertices to whole pixels
+and overhangs slanted edges by up to a pixel; PIL's edges land within about a third of a
+(sub-)pixel of the exact ones.
+
+Two rasterisers give the same frames, bit for bit: ``raster="numba"`` (the default), the whole
+per-frame path compiled in :mod:`gazedrive.sim.hood_raster`, and ``raster="pil"``, numpy
+projection and Python clipping around one call into PIL's C core per polygon (about 2 µs
+each; the reference the compiled path is tested against, 5–10× slower per frame).
 """
 
 from __future__ import annotations
 
+import math
+import sys
 from typing import Any, Protocol
 
 import numpy as np
@@ -31,6 +38,9 @@ from PIL import Image, ImageDraw
 SKY_TOP = np.array([92.0, 140.0, 212.0])  # zenith-ish blue at the frame's top row
 SKY_HORIZON = np.array([200.0, 218.0, 236.0])  # pale haze where the sky meets the ground
 GUARD = 0.5  # fraction of the half-frame a polygon may overhang before it is clipped
+RASTERS = ("numba", "pil")  # the compiled path, and PIL's own (the reference)
+# The compiled path reads RGBX pixels as little-endian uint32s.
+DEFAULT_RASTER = "numba" if sys.byteorder == "little" else "pil"
 
 
 def grass_squares() -> np.ndarray:
@@ -89,6 +99,11 @@ def _clip(poly: list[tuple[float, float, float]], planes: list[tuple[float, ...]
     return poly
 
 
+def _rgbx(rgb: tuple[int, int, int]) -> int:
+    """An RGB colour as the uint32 of its RGBX bytes in memory (little- or big-endian)."""
+    return int(np.frombuffer(bytes([*rgb, 255]), np.uint32)[0])
+
+
 class PinholeGround(Protocol):
     """What the renderer reads of its camera: a :class:`~gazedrive.sim.hood_camera.HoodCamera`.
 
@@ -100,6 +115,10 @@ class PinholeGround(Protocol):
     height: int
     near: float
     far: float
+    eye_height: float
+
+    @property
+    def pitch(self) -> float: ...
 
     @property
     def focal_px(self) -> float: ...
@@ -112,6 +131,8 @@ class PinholeGround(Protocol):
 
     def to_camera(self, points: np.ndarray, car_xy: Any, heading: float) -> np.ndarray: ...
 
+    def eye_position(self, car_xy: Any, heading: float) -> np.ndarray: ...
+
 
 class HoodRenderer:
     """Renders uint8 (H, W, 3) hood frames for a :class:`~gazedrive.sim.hood_camera.HoodCamera`.
@@ -121,18 +142,28 @@ class HoodRenderer:
     ground colour.
     """
 
-    def __init__(self, camera: PinholeGround, supersample: int = 4) -> None:
+    def __init__(
+        self, camera: PinholeGround, supersample: int = 4, raster: str = DEFAULT_RASTER
+    ) -> None:
         if supersample < 1:
             raise ValueError(f"supersample must be ≥ 1, got {supersample}")
+        if raster not in RASTERS:
+            raise ValueError(f"raster must be one of {', '.join(RASTERS)}, got {raster!r}")
         self.camera = camera
         self.supersample = int(supersample)
+        self.raster = raster
         s = self.supersample
+        # The compiled path's canvas and frame: drawn into in place, frame after frame.
+        self._canvas = np.zeros((camera.height * s, camera.width * s), np.uint32)  # RGBX
+        self._frame = np.zeros((camera.height, camera.width, 3), np.uint8)
+        self._colors = np.zeros(0, np.uint32)  # each polygon's RGBX fill, for the compiled path
         self._image = Image.new("RGB", (camera.width * s, camera.height * s))
         # PIL's core drawing object: ImageDraw.polygon(xy, fill) is this call plus a colour
         # lookup and argument checks per polygon, about half the cost of drawing a frame.
         self._core = ImageDraw.Draw(self._image).draw
         self._exact_reduce = _reduce_is_exact(s)
         self._backgrounds: dict[tuple[int, int, int], Image.Image] = {}
+        self._background_arrays: dict[tuple[int, int, int], np.ndarray] = {}
         self._world_key: tuple | None = None
         self._world_ref: list | None = None
         self._quads = np.zeros((0, 4, 2))
@@ -147,6 +178,10 @@ class HoodRenderer:
             (1.0, 0.0, k_side, 0.0),  # x ≥ −k z (left edge + guard)
             (0.0, -1.0, k_bottom, 0.0),  # y ≤ k z (bottom edge + guard)
         ]
+        self._plane_array = np.array(self._planes, np.float64)
+        # The camera's constants in the compiled path's order (see hood_raster.draw_frame),
+        # computed as HoodCamera.to_camera and _draw_polygons compute them.
+        self._lens: np.ndarray | None = None
 
     # ----- entry points -----------------------------------------------------------------
     def render(
@@ -181,10 +216,54 @@ class HoodRenderer:
         """Draw the world ``road_poly`` (list of (4 world points, colour)) seen from the pose."""
         cam = self.camera
         self._load_world(road_poly, grass_color)
+        if self.raster == "numba":
+            return self._draw_compiled(_color(bg_color), car_xy, float(heading))
         self._image.paste(self._background(_color(bg_color)))
         if len(self._quads):
             self._draw_polygons(cam.to_camera(self._quads, car_xy, float(heading)))
         return self._downsample()
+
+    def supersampled(self) -> np.ndarray:
+        """The last frame's supersampled image (H·s, W·s, 3) uint8, before the block means."""
+        if self.raster == "numba":
+            return self._canvas.view(np.uint8).reshape(*self._canvas.shape, 4)[..., :3].copy()
+        return np.array(self._image)
+
+    def _draw_compiled(self, bg: tuple[int, int, int], car_xy: Any, heading: float) -> np.ndarray:
+        from gazedrive.sim.hood_raster import draw_frame  # numba compiles on first use
+
+        cam = self.camera
+        if self._lens is None:
+            sp, cp = math.sin(cam.pitch), math.cos(cam.pitch)
+            cx, cy = cam.center
+            near_far = (cam.near, cam.far)
+            guards = (self._k_side, self._k_bottom)
+            lens = [cam.eye_height, sp, cp, *near_far, *guards, cam.focal_px, cx, cy]
+            self._lens = np.array(lens, np.float64)
+        eye = cam.eye_position(car_xy, heading)
+        pose = np.array([eye[0], eye[1], math.sin(heading), math.cos(heading)], np.float64)
+        background = self._background_arrays.get(bg)
+        if background is None:  # np.asarray(image) copies it: keep the array too
+            rgb = np.array(self._background(bg))
+            background = np.ascontiguousarray(
+                np.dstack([rgb, np.full(rgb.shape[:2], 255, np.uint8)])
+            )
+            background = background.view(np.uint32)[..., 0]
+            if len(self._background_arrays) > 16:
+                self._background_arrays.clear()
+            self._background_arrays[bg] = background
+        draw_frame(
+            self._quads,
+            self._colors,
+            background,
+            self._canvas,
+            self._frame,
+            pose,
+            self._lens,
+            self._plane_array,
+            self.supersample,
+        )
+        return self._frame.copy()
 
     def _downsample(self) -> np.ndarray:
         """Mean of each s × s block, rounded: exact integer arithmetic, so deterministic."""
@@ -221,6 +300,8 @@ class HoodRenderer:
                 quads.append(verts)
             self._quads = np.concatenate(quads, 0)
             self._inks = [self._ink(_color(grass_color))] * len(_GRASS) + [0] * len(road_poly)
+            self._colors = np.zeros(len(self._quads), np.uint32)
+            self._colors[: len(_GRASS)] = _rgbx(_color(grass_color))
             self._raw_colors = np.full((len(road_poly), 3), np.nan)
             self._world_ref, self._world_key = road_poly, key
         if len(road_poly):
@@ -231,7 +312,9 @@ class HoodRenderer:
             if len(changed):
                 base = len(_GRASS)
                 for i in changed.tolist():
-                    self._inks[base + i] = self._ink(_color(raw[i]))
+                    rgb = _color(raw[i])
+                    self._inks[base + i] = self._ink(rgb)
+                    self._colors[base + i] = _rgbx(rgb)
                 self._raw_colors = raw
 
     def _ink(self, rgb: tuple[int, int, int]) -> int:
