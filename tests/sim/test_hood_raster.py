@@ -59,38 +59,59 @@ def test_fill_polygon_paints_the_pixels_imagedraw_paints():
     np.testing.assert_array_equal(ours, np.asarray(pil))
 
 
-@pytest.mark.parametrize(
-    ("seed", "noise", "camera", "supersample"),
-    [
-        (3, 0.0, HoodCamera(), 4),  # the default camera on a clean oracle lap
-        (5, 0.6, HoodCamera(), 4),  # a wobbly drive: off the road, spinning, tiles underfoot
-        (7, 0.3, HoodCamera(64, 64, pitch_deg=25.0, hfov_deg=110.0), 3),  # non-exact reduce
-        (9, 0.3, HoodCamera(120, 120), 2),
-    ],
-)
-def test_compiled_frames_equal_pil_frames_on_real_drives(seed, noise, camera, supersample):
-    compiled = HoodRenderer(camera, supersample)
-    reference = HoodRenderer(camera, supersample, raster="pil")
-    sim = CarRacingSimulator(max_steps=400, top_frames=False)
+def _drive(seed: int, noise: float, steps: int, top_frames: bool, renderers: list[HoodRenderer]):
+    """Frames of each renderer along a real drive: the oracle's actions plus seeded noise
+    (off the road, spinning, tiles repainted under the car)."""
+    sim = CarRacingSimulator(max_steps=steps + 1, top_frames=top_frames)
     sim.reset(seed)
     oracle = PurePursuitOracle(sim.track())
     rng = np.random.default_rng(seed)
     env = sim.env.unwrapped
-    steps = 300 if noise == 0.0 else 150
     try:
-        for step in range(steps):
+        for _ in range(steps):
             action = oracle.act(sim.car_state()).action + rng.normal(0.0, noise, 3)
-            result = sim.step(np.clip(action, LOW, HIGH).astype(np.float32))
-            ours, theirs = compiled.render(env), reference.render(env)
-            if not np.array_equal(ours, theirs):
-                diff = np.abs(ours.astype(int) - theirs).max()
-                pytest.fail(f"step {step}: frames differ by up to {diff} levels")
-            if result.terminated:
-                break
-        np.testing.assert_array_equal(compiled.supersampled(), reference.supersampled())
+            if sim.step(np.clip(action, LOW, HIGH).astype(np.float32)).terminated:
+                return
+            yield [r.render(env) for r in renderers]
     finally:
         sim.close()
-    assert step >= 100  # the drive was long enough to mean something
+
+
+def _assert_same(old_frames, new_frames, minimum: int) -> None:
+    count = 0
+    for step, (old, new) in enumerate(zip(old_frames, new_frames, strict=True)):
+        if not np.array_equal(old, new):
+            diff = np.abs(old.astype(int) - new).max()
+            pytest.fail(f"step {step}: frames differ by up to {diff} levels")
+        count += 1
+    assert count >= minimum  # the drive was long enough to mean something
+
+
+def test_new_path_gives_the_old_frames_on_a_real_drive():
+    # Before: CarRacing itself (its own top-down frame drawn, colours re-read one by one)
+    # and PIL's rasteriser; now: the world-only env (tile colours in one array) and the
+    # compiled rasteriser. 200 steps of a clean oracle lap and 120 of a wobbly one.
+    for seed, noise, steps in [(3, 0.0, 200), (5, 0.6, 120)]:
+        old = HoodRenderer(HoodCamera(), raster="pil")
+        new = HoodRenderer(HoodCamera())
+        before = (f for (f,) in _drive(seed, noise, steps, True, [old]))
+        after = (f for (f,) in _drive(seed, noise, steps, False, [new]))
+        _assert_same(before, after, minimum=100)
+
+
+@pytest.mark.parametrize(
+    ("seed", "camera", "supersample"),
+    [
+        (7, HoodCamera(64, 64, pitch_deg=25.0, hfov_deg=110.0), 3),  # numpy reduce, wide lens
+        (9, HoodCamera(120, 120), 2),
+        (11, HoodCamera(48, 48, eye_height=6.0, pitch_deg=40.0), 1),  # no supersampling
+    ],
+)
+def test_compiled_frames_equal_pil_frames_for_other_cameras(seed, camera, supersample):
+    pair = [HoodRenderer(camera, supersample, raster="pil"), HoodRenderer(camera, supersample)]
+    frames = list(_drive(seed, 0.3, 150, False, pair))
+    _assert_same((old for old, _ in frames), (new for _, new in frames), minimum=100)
+    np.testing.assert_array_equal(pair[0].supersampled(), pair[1].supersampled())
 
 
 def test_raster_must_be_known():

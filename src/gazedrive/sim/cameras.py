@@ -18,6 +18,7 @@ from gazedrive.data.info import DatasetInfo
 from gazedrive.sim.base import Camera
 from gazedrive.sim.env import CarRacingSimulator
 from gazedrive.sim.hood_camera import HoodCamera, HoodRenderer
+from gazedrive.sim.hood_render import DEFAULT_RASTER
 from gazedrive.sim.top_camera import TopDownCamera
 
 
@@ -39,9 +40,13 @@ def camera_for(info: DatasetInfo) -> Camera:
 
 
 class CameraView:
-    """Turns a simulator's state into the frame ``camera`` sees."""
+    """Turns a simulator's state into the frame ``camera`` sees (``raster``: the hood
+    renderer's rasteriser, :data:`gazedrive.sim.hood_render.RASTERS`; both draw the same
+    frames)."""
 
-    def __init__(self, camera: str = "top", frame_size: int = 96) -> None:
+    def __init__(
+        self, camera: str = "top", frame_size: int = 96, raster: str = DEFAULT_RASTER
+    ) -> None:
         if camera not in constants.CAMERAS:
             raise ValueError(
                 f"camera must be one of {', '.join(constants.CAMERAS)}, got {camera!r}"
@@ -57,7 +62,11 @@ class CameraView:
                 f"got {frame_size}"
             )
         self.camera, self.frame_size = camera, frame_size
-        self._hood = HoodRenderer(make_camera(camera, frame_size)) if camera == "hood" else None
+        self._hood = (
+            HoodRenderer(make_camera(camera, frame_size), raster=raster)
+            if camera == "hood"
+            else None
+        )
 
     def simulator(self, max_steps: int) -> CarRacingSimulator:
         """A simulator for this camera: one that draws no top-down frame when the camera

@@ -161,7 +161,10 @@ class Drive:
     def step(self, action: np.ndarray | None) -> None:
         """Execute the policy's ``action`` (or, with probability beta, the oracle's)."""
         car = self.base.car_state()
-        decision = self.oracle.act(car)
+        # A policy driving alone and unrecorded never reads the oracle: skip it (a tenth of
+        # a step once the frame is cheap; the oracle's state only serves its own answers).
+        asks_oracle = action is None or self.spec.beta > 0 or self.recorder is not None
+        decision = self.oracle.act(car) if asks_oracle else None  # None: never read below
         use_oracle = action is None or (self.spec.beta > 0 and self.rng.random() < self.spec.beta)
         chosen = decision.action if use_oracle else np.asarray(action, np.float32)
         executed = np.clip(chosen, ACTION_LOW, ACTION_HIGH).astype(np.float32)

@@ -43,6 +43,26 @@ class WorldOnlyCarRacing(CarRacing):
             return None
         return super()._render(mode)
 
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        result = super().reset(seed=seed, options=options)
+        self._share_tile_colours()
+        return result
+
+    def _share_tile_colours(self) -> None:
+        """Make every road tile's colour a row of one (tiles, 3) array, in ``self.road`` and
+        ``self.road_poly`` alike: the contact listener still repaints a tile in place
+        (``tile.color[:] = road_color``), and the hood renderer then sees every repaint by
+        comparing one array instead of re-reading ~600 colours a frame. The values are
+        CarRacing's own, copied exactly (float64)."""
+        table = np.array([tile.color for tile in self.road], dtype=np.float64).reshape(-1, 3)
+        row_of = {id(tile.color): i for i, tile in enumerate(self.road)}
+        self.road_poly = [
+            (vertices, table[row_of[id(colour)]]) if id(colour) in row_of else (vertices, colour)
+            for vertices, colour in self.road_poly
+        ]
+        for i, tile in enumerate(self.road):
+            tile.color = table[i]
+
 
 def make_world_only_env(max_steps: int = DEFAULT_MAX_STEPS) -> gym.Env:
     """CarRacing-v3's wrappers (step limit, order enforcing) around :class:`WorldOnlyCarRacing`

@@ -32,6 +32,7 @@ from gazedrive.data.frames import mask_hud
 from gazedrive.sim.base import Camera, CarState
 from gazedrive.sim.cameras import CameraView, make_camera
 from gazedrive.sim.env import FPS
+from gazedrive.sim.hood_render import DEFAULT_RASTER
 
 # Far above anything the car reaches (the oracle's laps peak below 100 units/s); a finite
 # bound keeps the space well defined for normalising wrappers and the checker quiet.
@@ -52,12 +53,14 @@ class CarRacingCameraEnv(gym.Env[dict, np.ndarray]):
         frame_size: int = 96,
         render_mode: str | None = None,
         max_steps: int | None = None,
+        raster: str = DEFAULT_RASTER,
     ) -> None:
         if max_steps is not None and max_steps <= 0:
             raise ValueError(f"max_steps must be a positive number of steps, got {max_steps}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        self.view = CameraView(camera, frame_size)  # checks camera and frame_size
+        # Checks camera and frame_size; ``raster``: the hood renderer's (the same frames).
+        self.view = CameraView(camera, frame_size, raster)
         self.camera: Camera = make_camera(camera, frame_size)
         self.render_mode = render_mode
         self._hud_rows = self.camera.hud_rows

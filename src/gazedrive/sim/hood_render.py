@@ -99,6 +99,34 @@ def _clip(poly: list[tuple[float, float, float]], planes: list[tuple[float, ...]
     return poly
 
 
+def _shared_colours(road_poly: list) -> tuple[np.ndarray, np.ndarray] | None:
+    """(table, polygon of each row) where every colour of ``road_poly`` that can change in
+    place is a row of one (M, 3) float64 array (``table``) and the others are tuples, as
+    :class:`gazedrive.sim.env.WorldOnlyCarRacing` lays out its tile colours; else None
+    (the colours are then re-read entry by entry every frame)."""
+    table, rows, polygons = None, [], []
+    for i, (_, c) in enumerate(road_poly):
+        if isinstance(c, tuple):
+            continue
+        if not isinstance(c, np.ndarray) or c.shape != (3,) or c.base is None:
+            return None
+        table = c.base if table is None else table
+        if c.base is not table:
+            return None
+        rows.append(c.__array_interface__["data"][0])
+        polygons.append(i)
+    if table is None or table.dtype != np.float64 or table.shape != (len(rows), 3):
+        return None
+    if not table.flags.c_contiguous:
+        return None
+    offsets = (np.asarray(rows) - table.__array_interface__["data"][0]) // table.strides[0]
+    if sorted(offsets.tolist()) != list(range(len(rows))):
+        return None
+    by_row = np.empty(len(rows), np.int64)
+    by_row[offsets] = polygons
+    return table, by_row
+
+
 def _rgbx(rgb: tuple[int, int, int]) -> int:
     """An RGB colour as the uint32 of its RGBX bytes in memory (little- or big-endian)."""
     return int(np.frombuffer(bytes([*rgb, 255]), np.uint32)[0])
@@ -169,6 +197,9 @@ class HoodRenderer:
         self._quads = np.zeros((0, 4, 2))
         self._inks: list[int] = []  # the core's ink of each polygon's colour
         self._raw_colors = np.zeros((0, 3))
+        # The world's changeable colours as one array, when laid out so (_shared_colours).
+        self._shared: tuple[np.ndarray, np.ndarray] | None = None
+        self._shared_seen: np.ndarray | None = None
         k_side = (camera.width / 2) / camera.focal_px * (1 + GUARD)
         k_bottom = (camera.height / 2) / camera.focal_px * (1 + GUARD)
         self._k_side, self._k_bottom = k_side, k_bottom
@@ -304,7 +335,16 @@ class HoodRenderer:
             self._colors[: len(_GRASS)] = _rgbx(_color(grass_color))
             self._raw_colors = np.full((len(road_poly), 3), np.nan)
             self._world_ref, self._world_key = road_poly, key
-        if len(road_poly):
+            self._shared = _shared_colours(road_poly)
+            self._shared_seen = None
+        if self._shared is not None and self._shared_seen is not None:
+            # Only the rows of the one shared array can change: compare it whole (µs).
+            table, polygons = self._shared
+            changed_rows = np.flatnonzero((table != self._shared_seen).any(1))
+            for row in changed_rows.tolist():
+                self._repaint(len(_GRASS) + int(polygons[row]), table[row])
+            self._shared_seen = table.copy()
+        elif len(road_poly):
             # CarRacing repaints a tile in place (tile.color[:] = road_color) when the car
             # first drives over it, so the colours are re-read every frame (~0.1 ms).
             raw = np.asarray([c for _, c in road_poly], dtype=np.float64).reshape(-1, 3)
@@ -316,6 +356,13 @@ class HoodRenderer:
                     self._inks[base + i] = self._ink(rgb)
                     self._colors[base + i] = _rgbx(rgb)
                 self._raw_colors = raw
+            if self._shared is not None:
+                self._shared_seen = self._shared[0].copy()
+
+    def _repaint(self, polygon: int, value: np.ndarray) -> None:
+        rgb = _color(value)
+        self._inks[polygon] = self._ink(rgb)
+        self._colors[polygon] = _rgbx(rgb)
 
     def _ink(self, rgb: tuple[int, int, int]) -> int:
         return self._core.draw_ink(rgb)
