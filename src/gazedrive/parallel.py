@@ -27,6 +27,8 @@ from __future__ import annotations
 import atexit
 import contextlib
 import multiprocessing as mp
+import os
+import signal
 import socket
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -65,8 +67,56 @@ def _pool(workers: int, initializer: Callable[[], None] | None) -> ProcessPoolEx
     key = (workers, initializer)
     if key not in _POOLS:
         ctx = mp.get_context("spawn")  # pygame/SDL state must not be forked
-        _POOLS[key] = ProcessPoolExecutor(workers, mp_context=ctx, initializer=initializer)
+        _POOLS[key] = ProcessPoolExecutor(
+            workers, mp_context=ctx, initializer=_start_worker, initargs=(initializer,)
+        )
     return _POOLS[key]
+
+
+# --- how a worker ends when it is told to --------------------------------------------------
+#
+# A pool is ended (Ctrl-C, SIGTERM, a failed map) by SIGTERM to its workers. By default that
+# kills a worker on the spot, and a job half way through an atomic write (an episode's
+# frames) leaves its ``.tmp-*`` file behind. So a worker turns SIGTERM into an exception
+# while a job runs: the job's own clean-up (``finally`` blocks, the atomic writers') runs,
+# then the worker exits at once; between jobs there is nothing to clean up and it exits.
+
+_IN_JOB = False  # set in a worker while it runs a job
+
+
+class WorkerTerminated(BaseException):
+    """SIGTERM in a worker, raised in its job (a BaseException: no ``except Exception`` of
+    the job's can swallow it)."""
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    if _IN_JOB:
+        raise WorkerTerminated()
+    os._exit(128 + signal.SIGTERM)
+
+
+def _start_worker(initializer: Callable[[], None] | None) -> None:
+    signal.signal(signal.SIGTERM, _on_sigterm)
+    if initializer is not None:
+        initializer()
+
+
+class _Job:
+    """``fn`` as a worker runs it: a SIGTERM during the call unwinds it, then ends the worker
+    (it must not go on to the next queued job, nor report back to a pool that is gone)."""
+
+    def __init__(self, fn: Callable[[Any], Any]) -> None:
+        self.fn = fn
+
+    def __call__(self, job: Any) -> Any:
+        global _IN_JOB
+        _IN_JOB = True
+        try:
+            return self.fn(job)
+        except WorkerTerminated:
+            os._exit(128 + signal.SIGTERM)
+        finally:
+            _IN_JOB = False
 
 
 def _drop_pool(workers: int, initializer: Callable[[], None] | None) -> None:
@@ -167,7 +217,7 @@ class Executor:
         finished = False
         try:
             try:
-                yield from pool.map(fn, jobs)
+                yield from pool.map(_Job(fn), jobs)
             except BrokenProcessPool as exc:
                 raise GazedriveError(WORKER_DIED.format(reason=exc or "no reason given")) from exc
             finished = True

@@ -46,7 +46,7 @@ from gazedrive.data.folders import episode_name
 from gazedrive.data.reader import DatasetReader
 from gazedrive.data.writer import rebuild_index
 from gazedrive.errors import GazedriveError
-from gazedrive.io import read_json, write_json
+from gazedrive.io import atomic_write, read_json, write_json
 from gazedrive.models.io import ATTENTION_FILE, WEIGHTS_FILE
 from gazedrive.models.run_info import CONFIG_FILE, RunInfo
 from gazedrive.parallel import require_ray
@@ -62,9 +62,9 @@ def link_dataset(source: Path, target: Path) -> None:
     """``target`` holds every episode of ``source`` as hard links (copies across devices)."""
     for sub in (constants.META_DIR, constants.DATA_DIR, constants.FRAMES_DIR):
         (target / sub).mkdir(parents=True, exist_ok=True)
-    shutil.copy2(
-        source / constants.META_DIR / constants.INFO_FILE,
-        target / constants.META_DIR / constants.INFO_FILE,
+    info = source / constants.META_DIR / constants.INFO_FILE
+    atomic_write(
+        target / constants.META_DIR / constants.INFO_FILE, lambda tmp: shutil.copy2(info, tmp)
     )
     for sub in (constants.DATA_DIR, constants.FRAMES_DIR):
         for path in (source / sub).glob("ep_*"):
@@ -73,8 +73,8 @@ def link_dataset(source: Path, target: Path) -> None:
                 continue
             try:
                 os.link(path, dest)
-            except OSError:
-                shutil.copy2(path, dest)
+            except OSError:  # a copy is written whole or not at all: a rerun skips what exists
+                atomic_write(dest, lambda tmp, path=path: shutil.copy2(path, tmp))
     rebuild_index(target)
 
 
@@ -135,7 +135,13 @@ def dagger(
         _check_base(state_path, state, base_run)
         check_resume(state_path, state["config"], config.to_dict(), DAGGER_RESUME)
     if state is None:
-        state = _start(base_run, out, base, config, progress, ray)
+        # dagger.json before anything else: it marks OUT as this DAgger run, so a run killed
+        # during round 0 (the base run's copy and curve) resumes instead of being refused.
+        out.mkdir(parents=True, exist_ok=True)
+        state = {"config": config.to_dict(), "base_run": str(base_run.absolute()), "rounds": []}
+        write_json(state_path, state)
+    if not state["rounds"]:
+        state["rounds"].append(_start(base_run, out, base, config, progress, ray))
         write_json(state_path, state)
     for round_ in range(len(state["rounds"]), config.rounds + 1):
         state["rounds"].append(_round(base_run, out, base, config, round_, progress, ray))
@@ -165,14 +171,12 @@ def _start(
     progress: bool,
     ray: str | None = None,
 ) -> dict[str, Any]:
-    """Round 0: the base dataset linked into ``out/data``, the base driver and its curve."""
-    out.mkdir(parents=True, exist_ok=True)
+    """Round 0: the base dataset linked into ``out/data``, the base driver and its curve;
+    its dagger.json row. Safe to run again after a kill: every step redoes or skips."""
     link_dataset(Path(base.data), out / "data")
     _copy_run(base_run, out / "rounds" / "round_00")
     curve = _curve(out / "rounds" / "round_00", base, config, progress, ray)
-    state = {"config": config.to_dict(), "base_run": str(base_run.absolute()), "rounds": []}
-    state["rounds"].append({"round": 0, "beta": 1.0, "episodes": [], "curve": curve})
-    return state
+    return {"round": 0, "beta": 1.0, "episodes": [], "curve": curve}
 
 
 def _round(
@@ -287,9 +291,9 @@ def _curve(
 
 def _copy_run(run: Path, target: Path) -> None:
     target.mkdir(parents=True, exist_ok=True)
-    for name in RUN_FILES:
+    for name in RUN_FILES:  # each whole or not at all (a SIGTERM mid-copy leaves no torn file)
         if (run / name).is_file():
-            shutil.copy2(run / name, target / name)
+            atomic_write(target / name, lambda tmp, name=name: shutil.copy2(run / name, tmp))
 
 
 def dagger_episodes(reader: DatasetReader) -> list[int]:
