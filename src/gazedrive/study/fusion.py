@@ -36,7 +36,7 @@ from gazedrive.errors import GazedriveError
 from gazedrive.eval.closed_loop import evaluate_closed_loop, held_out_seeds, summarise
 from gazedrive.eval.offline import evaluate_run
 from gazedrive.eval.stats import paired_difference, t_interval
-from gazedrive.io import read_json, write_json
+from gazedrive.io import atomic_write, read_json, write_json
 from gazedrive.models.attention import FUSIONS, TRAINING_ONLY_FUSIONS
 from gazedrive.parallel import workers_field
 from gazedrive.report.study_table import study_markdown
@@ -221,7 +221,8 @@ def study_fusion(
         results[variant.name].append({"seed": seed, **row})
     summary = summarise_study(results, config, rows)
     write_json(out / STUDY_FILE, summary)
-    (out / "study.md").write_text(study_markdown(summary))
+    table = study_markdown(summary)
+    atomic_write(out / "study.md", lambda tmp: tmp.write_text(table))  # never half a table
     return summary
 
 
