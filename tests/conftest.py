@@ -15,6 +15,20 @@ from fixtures.datasets import make_dataset
 from gazedrive.data.reader import DatasetReader
 
 
+def pytest_sessionstart(session) -> None:
+    """Compile the hood camera's rasteriser (numba, cached beside its source) before any
+    test starts a process: on a fresh checkout the first compile takes ~20 s, and a CLI
+    subprocess or pool worker waiting on it would run into its test's timeouts."""
+    from gazedrive.sim.cameras import CameraView
+
+    view = CameraView("hood", 16)
+    sim = view.simulator(2)
+    try:
+        view.frame(sim, sim.reset(0))
+    finally:
+        sim.close()
+
+
 @pytest.fixture(scope="session")
 def tiny_dataset(tmp_path_factory) -> DatasetReader:
     """5 episodes × 150 frames (episode 4 is the test split). Treat as read-only: a test that

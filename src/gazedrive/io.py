@@ -17,6 +17,16 @@ from typing import Any
 from gazedrive.errors import GazedriveError
 
 TMP_PREFIX = ".tmp-"
+# The temporary files this process is writing now: what a process told to end at once
+# (a pool worker's SIGTERM, gazedrive.parallel) removes before it exits.
+_PENDING: set[Path] = set()
+
+
+def remove_pending_temporaries() -> None:
+    """Delete every temporary file an unfinished :func:`atomic_path` of this process holds."""
+    for path in list(_PENDING):
+        with contextlib.suppress(OSError):
+            path.unlink()
 
 
 @contextlib.contextmanager
@@ -27,6 +37,7 @@ def atomic_path(target: str | os.PathLike[str]) -> Iterator[Path]:
     fd, tmp = tempfile.mkstemp(prefix=TMP_PREFIX, suffix=target.suffix, dir=target.parent)
     os.close(fd)
     tmp_path = Path(tmp)
+    _PENDING.add(tmp_path)
     try:
         yield tmp_path
         # mkstemp creates files readable by their owner only; give the result the permissions
@@ -36,6 +47,7 @@ def atomic_path(target: str | os.PathLike[str]) -> Iterator[Path]:
     finally:
         if tmp_path.exists():
             tmp_path.unlink()
+        _PENDING.discard(tmp_path)
 
 
 def _umask() -> int:

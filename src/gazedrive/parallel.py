@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import Any
 
 from gazedrive.errors import GazedriveError
+from gazedrive.io import remove_pending_temporaries
 from gazedrive.machine import usable_cores
 
 INSTALL_HINT = "pip install 'gazedrive[ray]'"
@@ -77,21 +78,15 @@ def _pool(workers: int, initializer: Callable[[], None] | None) -> ProcessPoolEx
 #
 # A pool is ended (Ctrl-C, SIGTERM, a failed map) by SIGTERM to its workers. By default that
 # kills a worker on the spot, and a job half way through an atomic write (an episode's
-# frames) leaves its ``.tmp-*`` file behind. So a worker turns SIGTERM into an exception
-# while a job runs: the job's own clean-up (``finally`` blocks, the atomic writers') runs,
-# then the worker exits at once; between jobs there is nothing to clean up and it exits.
-
-_IN_JOB = False  # set in a worker while it runs a job
-
-
-class WorkerTerminated(BaseException):
-    """SIGTERM in a worker, raised in its job (a BaseException: no ``except Exception`` of
-    the job's can swallow it)."""
+# frames) leaves its ``.tmp-*`` file behind. So a worker's SIGTERM handler deletes the
+# temporary files its unfinished atomic writes hold (gazedrive.io keeps them), then exits at
+# once. It raises nothing: an exception raised from a signal handler surfaces wherever the
+# worker happens to be, also inside a C callback (numba compiling, Box2D), where Python can
+# only print it and go on.
 
 
 def _on_sigterm(signum: int, frame: object) -> None:
-    if _IN_JOB:
-        raise WorkerTerminated()
+    remove_pending_temporaries()
     os._exit(128 + signal.SIGTERM)
 
 
@@ -99,24 +94,6 @@ def _start_worker(initializer: Callable[[], None] | None) -> None:
     signal.signal(signal.SIGTERM, _on_sigterm)
     if initializer is not None:
         initializer()
-
-
-class _Job:
-    """``fn`` as a worker runs it: a SIGTERM during the call unwinds it, then ends the worker
-    (it must not go on to the next queued job, nor report back to a pool that is gone)."""
-
-    def __init__(self, fn: Callable[[Any], Any]) -> None:
-        self.fn = fn
-
-    def __call__(self, job: Any) -> Any:
-        global _IN_JOB
-        _IN_JOB = True
-        try:
-            return self.fn(job)
-        except WorkerTerminated:
-            os._exit(128 + signal.SIGTERM)
-        finally:
-            _IN_JOB = False
 
 
 def _drop_pool(workers: int, initializer: Callable[[], None] | None) -> None:
@@ -217,7 +194,7 @@ class Executor:
         finished = False
         try:
             try:
-                yield from pool.map(_Job(fn), jobs)
+                yield from pool.map(fn, jobs)
             except BrokenProcessPool as exc:
                 raise GazedriveError(WORKER_DIED.format(reason=exc or "no reason given")) from exc
             finished = True
