@@ -25,7 +25,7 @@ from gazedrive.sim.cameras import CameraView
 from gazedrive.sim.drive import DriveResult, DriveSpec, Score, distance_to_centre_line
 from gazedrive.sim.env import CarRacingSimulator
 from gazedrive.sim.lockstep import run_groups, summarise
-from gazedrive.sim.oracle import PurePursuitOracle
+from gazedrive.sim.oracles import DEFAULT_ORACLE, make_oracle
 
 HELD_OUT_SEED_BASE = 900_000  # far from any collect seed (seed·10000 + i for seed < 90)
 
@@ -50,9 +50,12 @@ class Policy(Protocol):
 class OraclePolicy:
     """The reference row: the oracle path follower, which reads the car state, not pixels."""
 
+    def __init__(self, name: str = DEFAULT_ORACLE, params: dict | None = None) -> None:
+        self.name, self.params = name, params
+
     def reset(self, sim: CarRacingSimulator) -> None:
         self.sim = sim
-        self.oracle = PurePursuitOracle(sim.track())
+        self.oracle = make_oracle(sim.track(), self.name, self.params)
 
     def act(self, frame: np.ndarray, speed: float) -> np.ndarray:
         return self.oracle.act(self.sim.car_state()).action
@@ -101,13 +104,25 @@ def evaluate_closed_loop(
     camera: str = "top",
     frame_size: int = 96,
     ray: str | None = None,
+    oracle_name: str = DEFAULT_ORACLE,
+    oracle: dict | None = None,
 ) -> list[dict]:
     """Drive every seed with the policy that ``make_policy()`` builds in each worker (e.g.
     ``RunPolicy(run)``; None: the oracle), batched over groups of tracks, seeing the frames
     of ``camera`` at ``frame_size`` (the dataset's camera); one dict per seed. ``ray``
     (auto, an address or local) drives the groups on a Ray cluster instead of ``workers``
-    processes."""
+    processes. ``oracle_name``/``oracle`` (params) pick the expert that drives the None row
+    (:func:`gazedrive.sim.oracles.make_oracle`; the dataset's: ``dataset_oracle``)."""
     specs = [DriveSpec(seed=int(s), max_steps=max_steps) for s in seeds]
     return run_groups(
-        specs, make_policy, camera, frame_size, workers, progress=progress, desc=desc, ray=ray
+        specs,
+        make_policy,
+        camera,
+        frame_size,
+        workers,
+        oracle=oracle,
+        progress=progress,
+        desc=desc,
+        ray=ray,
+        oracle_name=oracle_name,
     )

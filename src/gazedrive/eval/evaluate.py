@@ -34,6 +34,7 @@ from gazedrive.models.pipeline import Pipeline
 from gazedrive.parallel import require_ray, workers_field
 from gazedrive.sim.drive import DriveSpec
 from gazedrive.sim.lockstep import Job, run_jobs
+from gazedrive.sim.oracles import dataset_oracle
 from gazedrive.train.policy import policy_for
 
 DRIVERS = {"Model1": "model1", "Model2": "model2", "Model3": "model3"}
@@ -174,10 +175,12 @@ def closed_loop(
     camera: str,
     frame_size: int,
     ray: str | None = None,
+    collect: dict | None = None,
 ) -> dict:
     """Every driver (and the oracle) on held-out tracks, seeing ``camera``'s frames: the
     paper's drivers on ``closed_loop_tracks`` of them, the driving section's drivers (and
-    the oracle) on ``driving_tracks`` (20 by default: a lap score needs many tracks)."""
+    the oracle) on ``driving_tracks`` (20 by default: a lap score needs many tracks). The
+    oracle is the one the dataset's ``collect`` config names (the expert of the data)."""
     driving = any(folder in r for r in runs.values() for folder in DRIVING.values())
     n_oracle = max(config.closed_loop_tracks, config.driving_tracks if driving else 0)
     seeds = held_out_seeds(n_oracle)
@@ -198,7 +201,17 @@ def closed_loop(
             if folder in r:
                 keys.append((name, seed))
                 jobs.append((_specs(tracks, steps), policy_for(r[folder], config.backend)))
-    results = run_jobs(jobs, camera, frame_size, config.workers, ray=ray, desc="closed loop")
+    name, params = dataset_oracle(collect)
+    results = run_jobs(
+        jobs,
+        camera,
+        frame_size,
+        config.workers,
+        oracle=params,
+        ray=ray,
+        desc="closed loop",
+        oracle_name=name,
+    )
     for (name, seed), drives in zip(keys, results, strict=True):
         if seed is None:
             out["drivers"][name] = {
@@ -251,7 +264,9 @@ def evaluate_all(
     results["saliency"], samples = saliency(reader, salmaps, runs, test, train, config)
     samples.update(_driver_inputs(runs, samples["frames"]))
     info = reader.dataset_info
-    results["closed_loop"] = closed_loop(runs, config, info.camera, info.height, ray)
+    results["closed_loop"] = closed_loop(
+        runs, config, info.camera, info.height, ray, collect=info.collect
+    )
     out = root / "eval"
     write_json(out / "results.json", results)
     with atomic_path(out / "samples.npz") as tmp:

@@ -25,7 +25,14 @@ from gazedrive.parallel import Executor, require_folder
 from gazedrive.sim.cameras import camera_params, make_camera
 from gazedrive.sim.env import ENV_ID, FPS
 from gazedrive.sim.gym_env import camera_env
-from gazedrive.sim.oracle import OracleParams, PurePursuitOracle
+from gazedrive.sim.oracle import OracleParams
+from gazedrive.sim.oracles import (
+    DEFAULT_ORACLE,
+    ORACLES,
+    default_params,
+    make_oracle,
+    oracle_params,
+)
 from gazedrive.sim.recorder import EpisodeRecorder
 
 TRACK_SEED_LIMIT = 2**31
@@ -76,9 +83,21 @@ class CollectConfig(StageConfig):
             "range": (constants.MIN_FRAME_SIZE, constants.MAX_FRAME_SIZE),
         },
     )
+    oracle_name: str = field(
+        default=DEFAULT_ORACLE,
+        metadata={
+            "help": "the expert that drives and labels: pursuit (centre line, cautious "
+            "speeds; every earlier dataset) or racing (racing line, braking planned: "
+            "sim/racing_oracle.py)",
+            "choices": ORACLES,
+            "flag": "--oracle",
+        },
+    )
     oracle: dict = field(
         default_factory=lambda: asdict(OracleParams()),
-        metadata={"help": "the pure-pursuit oracle's parameters (OracleParams)"},
+        metadata={
+            "help": "the oracle's parameters (OracleParams for pursuit, RacingParams for racing)"
+        },
     )
 
     def __post_init__(self) -> None:
@@ -94,7 +113,11 @@ class CollectConfig(StageConfig):
             raise ValueError(
                 "the top-down camera renders 96×96 only; use --camera hood for other sizes"
             )
-        OracleParams(**self.oracle)
+        if self.oracle_name != DEFAULT_ORACLE and self.oracle == asdict(OracleParams()):
+            # The field's default is the pursuit oracle's parameters (so earlier datasets'
+            # info.json reads the same); another oracle left at that default gets its own.
+            object.__setattr__(self, "oracle", default_params(self.oracle_name))
+        oracle_params(self.oracle_name, self.oracle)
 
     def track_seed(self, episode: int) -> int:
         return self.seed * 10_000 + episode
@@ -111,7 +134,7 @@ def record_episode(config: CollectConfig, episode: int) -> Episode:
     try:
         env.reset(seed=seed)
         track = env.track
-        oracle = PurePursuitOracle(track, OracleParams(**config.oracle))
+        oracle = make_oracle(track, config.oracle_name, config.oracle)
         rng = np.random.default_rng([config.seed, episode, 1])
         recorder, perturbation, lap_finished = EpisodeRecorder(), 0.0, False
         innovation = config.noise * math.sqrt(1 - config.noise_correlation**2)
@@ -212,6 +235,8 @@ def _check_resumable(info_path: Path, config: CollectConfig) -> None:
         previous = DatasetInfo.read(info_path.parent.parent).collect
     except GazedriveError as exc:
         raise GazedriveError(f"cannot resume: {exc}") from exc
+    # A dataset recorded before collect named its oracle was recorded by the pursuit one.
+    previous = {"oracle_name": DEFAULT_ORACLE, **previous}
     check_resume(info_path, previous, config.to_dict(), COLLECT_RESUME)
 
 

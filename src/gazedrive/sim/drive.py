@@ -21,7 +21,7 @@ from gazedrive.data.writer import write_episode
 from gazedrive.sim.cameras import make_camera
 from gazedrive.sim.env import FPS, ROAD_HALF_WIDTH
 from gazedrive.sim.gym_env import CarRacingCameraEnv, camera_env
-from gazedrive.sim.oracle import OracleParams, PurePursuitOracle
+from gazedrive.sim.oracles import DEFAULT_ORACLE, make_oracle
 from gazedrive.sim.recorder import EpisodeRecorder
 
 # (camera=, frame_size=, max_steps=) → a Gymnasium env whose ``unwrapped`` is a
@@ -135,6 +135,7 @@ class Drive:
         oracle: dict,
         history: tuple[int, int] = (1, 1),
         make_env: EnvFactory | None = None,
+        oracle_name: str = DEFAULT_ORACLE,
     ) -> None:
         self.spec, self.camera, self.frame_size = spec, camera, frame_size
         self.env = (make_env or camera_env)(
@@ -145,7 +146,7 @@ class Drive:
         self._see(*self.env.reset(seed=spec.seed))
         self.track = self.base.track
         self.score = Score(self.track[:, 2:4])
-        self.oracle = PurePursuitOracle(self.track, OracleParams(**oracle))
+        self.oracle = make_oracle(self.track, oracle_name, oracle)
         self.rng = np.random.default_rng([spec.mix_seed, spec.seed, 2])
         self.recorder = EpisodeRecorder() if spec.record_to else None
         self.oracle_steps = 0

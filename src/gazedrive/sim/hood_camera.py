@@ -219,7 +219,7 @@ def comparison_figure(
 
     from gazedrive.io import atomic_path
     from gazedrive.sim.env import CarRacingSimulator
-    from gazedrive.sim.oracle import PurePursuitOracle
+    from gazedrive.sim.oracles import make_oracle
 
     if camera is None:
         camera = HoodCamera()
@@ -227,7 +227,7 @@ def comparison_figure(
     sim = CarRacingSimulator(max_steps=max(moments) + 1)
     try:
         top = sim.reset(seed)
-        oracle = PurePursuitOracle(sim.track())
+        oracle = make_oracle(sim.track())
         shots: list[tuple[int, np.ndarray, np.ndarray]] = []
         for step in range(max(moments) + 1):
             if step in moments:

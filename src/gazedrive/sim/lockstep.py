@@ -38,7 +38,7 @@ from tqdm import tqdm
 from gazedrive.parallel import Executor, require_folder
 from gazedrive.policy_factory import PolicyFactory
 from gazedrive.sim.drive import Drive, DriveSpec, EnvFactory
-from gazedrive.sim.oracle import OracleParams
+from gazedrive.sim.oracles import DEFAULT_ORACLE, default_params
 
 # (frames (N, H, W, 3) uint8 — (N, K, H, W, 3) with a frame history —, speeds (N,) float32
 # world units/s) → actions (N, 3)
@@ -58,9 +58,10 @@ class DriveGroup:
         history: tuple[int, int] = (1, 1),
         make_env: EnvFactory | None = None,
         looks: bool = True,
+        oracle_name: str = DEFAULT_ORACLE,
     ) -> None:
         self.drives = [
-            Drive(DriveSpec(**s), camera, frame_size, oracle, tuple(history), make_env)
+            Drive(DriveSpec(**s), camera, frame_size, oracle, tuple(history), make_env, oracle_name)
             for s in specs
         ]
         if not looks and make_env is None:
@@ -120,15 +121,17 @@ MIN_GROUPS = 2  # at least this many groups where there are that many tracks: 2 
 
 def _run_group(
     args: tuple[
-        list[dict], str, int, dict, PolicyFactory | None, tuple[int, int], EnvFactory | None
+        list[dict], str, int, dict, PolicyFactory | None, tuple[int, int], EnvFactory | None, str
     ],
 ) -> list[dict]:
     """A worker drives one group of tracks to the end, the policy batched over the group."""
-    specs, camera, frame_size, oracle, make_policy, history, make_env = args
+    specs, camera, frame_size, oracle, make_policy, history, make_env, oracle_name = args
     for root in {s["record_to"] for s in specs if s.get("record_to")}:
         require_folder(root)  # on a Ray node: the shared dataset folder
     looks = make_policy is not None
-    group = DriveGroup(specs, camera, frame_size, oracle, history, make_env, looks=looks)
+    group = DriveGroup(
+        specs, camera, frame_size, oracle, history, make_env, looks=looks, oracle_name=oracle_name
+    )
     policy = make_policy() if looks else None
     takes_gaze = looks and make_policy.takes_gaze
     live, frames, speeds = group.observe()
@@ -177,6 +180,7 @@ def run_groups(
     history: tuple[int, int] | None = None,
     ray: str | None = None,
     make_env: EnvFactory | None = None,
+    oracle_name: str = DEFAULT_ORACLE,
 ) -> list[dict]:
     """Drive every spec; returns one result dict per spec, in the specs' order.
 
@@ -190,7 +194,8 @@ def run_groups(
     :class:`gazedrive.policy_factory.PolicyFactory`; the oracle: one frame, the bare camera env).
     ``ray`` (auto, an address or local) runs the groups as tasks on a Ray
     cluster instead of ``workers`` processes (:class:`gazedrive.parallel.Executor`): the
-    same groups, so the same results.
+    same groups, so the same results. ``oracle_name`` and ``oracle`` (its params; None: its
+    defaults) pick the expert (:func:`gazedrive.sim.oracles.make_oracle`).
     """
     options = {"oracle": oracle, "progress": progress, "desc": desc, "ray": ray}
     (results,) = run_jobs(
@@ -202,6 +207,7 @@ def run_groups(
         group_size=group_size,
         history=history,
         make_env=make_env,
+        oracle_name=oracle_name,
     )
     return results
 
@@ -218,6 +224,7 @@ def run_jobs(
     history: tuple[int, int] | None = None,
     ray: str | None = None,
     make_env: EnvFactory | None = None,
+    oracle_name: str = DEFAULT_ORACLE,
 ) -> list[list[dict]]:
     """:func:`run_groups` for several policies at once, on one pool: the groups of every
     job are queued together, so the workers stay busy across drivers (one driver's 3 tracks
@@ -226,7 +233,7 @@ def run_jobs(
     so its results are the same. ``history``/``make_env`` apply to every job (default:
     each factory's own attributes)."""
     executor = Executor(max(1, int(workers)), ray)
-    oracle = oracle or asdict(OracleParams())
+    oracle = oracle or default_params(oracle_name)
     tasks, owners = [], []
     for j, (specs, make_policy) in enumerate(jobs):
         own = make_policy or PolicyFactory()  # the oracle: the contract's defaults
@@ -234,7 +241,7 @@ def run_jobs(
         starts = group_starts(len(specs), group_size)
         for a, b in itertools.pairwise([*starts, len(specs)]):
             group = [asdict(s) for s in specs[a:b]]
-            tasks.append((group, camera, frame_size, oracle, make_policy, steps, env))
+            tasks.append((group, camera, frame_size, oracle, make_policy, steps, env, oracle_name))
             owners.append(j)
     out: list[list[dict | None]] = [[] for _ in jobs]
     total = sum(len(specs) for specs, _ in jobs)

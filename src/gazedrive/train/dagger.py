@@ -43,6 +43,7 @@ from typing import Any
 from gazedrive import constants
 from gazedrive.config import check_resume
 from gazedrive.data.folders import episode_name
+from gazedrive.data.info import DatasetInfo
 from gazedrive.data.reader import DatasetReader
 from gazedrive.data.writer import rebuild_index
 from gazedrive.errors import GazedriveError
@@ -51,6 +52,7 @@ from gazedrive.models.io import ATTENTION_FILE, WEIGHTS_FILE
 from gazedrive.models.run_info import CONFIG_FILE, RunInfo
 from gazedrive.parallel import require_ray
 from gazedrive.sim.lockstep import DriveSpec, run_groups, summarise
+from gazedrive.sim.oracles import dataset_oracle
 from gazedrive.train.dagger_config import CURVE_SEED_BASE, DAGGER_RESUME, DaggerConfig
 from gazedrive.train.policy import is_perfect_gaze, policy_for
 
@@ -227,17 +229,21 @@ def _drive(
     desc: str,
     ray: str | None = None,
 ) -> list[dict]:
-    """The run's driver on ``specs``, through the camera its dataset was recorded with."""
+    """The run's driver on ``specs``, through the camera its dataset was recorded with;
+    the expert (labels, β's executed actions) is the oracle that recorded that dataset."""
     camera, size = base.camera, base.frame_shape[0]
+    name, params = dataset_oracle(DatasetInfo.read(base.data).collect)
     return run_groups(
         specs,
         policy_for(run),
         camera,
         size,
         config.workers,
+        oracle=params,
         progress=progress,
         desc=desc,
         ray=ray,
+        oracle_name=name,
     )
 
 

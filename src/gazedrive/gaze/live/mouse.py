@@ -42,7 +42,7 @@ from gazedrive.errors import GazedriveError
 from gazedrive.gaze.live.window import HumanView
 from gazedrive.gaze.stream import GazeStream
 from gazedrive.sim.cameras import make_camera
-from gazedrive.sim.oracle import PurePursuitOracle
+from gazedrive.sim.oracles import Oracle, make_oracle
 from gazedrive.sim.recorder import EpisodeRecorder
 
 ORACLE_COLUMNS = ("oracle_steer", "oracle_gas", "oracle_brake")
@@ -159,7 +159,7 @@ def drive_human(
         frame,
         screen,
         inputs,
-        PurePursuitOracle(track),
+        make_oracle(track),
         recorder,
         events or pygame.event.get,
         clock,
@@ -189,7 +189,7 @@ def _drive_loop(
     frame: np.ndarray,
     screen,
     inputs: KeyboardMouse,
-    oracle: PurePursuitOracle,
+    oracle: Oracle,
     recorder: EpisodeRecorder,
     events: Callable[[], list],
     clock: Callable[[], float],
