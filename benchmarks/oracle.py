@@ -1,45 +1,99 @@
-"""Oracle quality: reward and lap completion of the path follower on track seeds 0–7.
+"""Oracle quality: the racing oracle against the pursuit one on the same held-out tracks.
 
-python benchmarks/oracle.py [--seeds 8]
+python benchmarks/oracle.py [--tracks 100] [--workers 2]
+
+Both oracles drive the held-out tracks 900000.. (:func:`gazedrive.eval.closed_loop.held_out_seeds`,
+never used to tune either) for at most 1000 steps, in one run, on ``--workers`` processes,
+through the simulator that does not draw frames (the oracles read the car's state; the
+reward does not depend on the camera). Per oracle: reward mean ± std over the tracks, laps
+finished, steps per finished lap, the off-road fraction (steps whose end leaves the car's
+centre farther than ROAD_HALF_WIDTH from the centre line: :class:`gazedrive.sim.drive.Score`,
+as closed-loop evaluation counts it) with its worst track, and the wall time; then the
+racing oracle against the pursuit one (the baseline), as a difference and a ratio.
 """
 
 from __future__ import annotations
 
 import argparse
 import multiprocessing as mp
+import time
 
 import numpy as np
 
+from gazedrive.eval.closed_loop import held_out_seeds
+from gazedrive.machine import cpu_features, cpu_name
+from gazedrive.sim.drive import DriveResult, Score
 from gazedrive.sim.env import CarRacingSimulator
-from gazedrive.sim.oracle import PurePursuitOracle
+from gazedrive.sim.oracles import make_oracle
+
+ORACLES = ("pursuit", "racing")  # the baseline first
 
 
-def drive(seed: int) -> tuple[int, float, bool, int]:
-    sim = CarRacingSimulator()
-    sim.reset(seed)
-    oracle = PurePursuitOracle(sim.track())
-    total, steps = 0.0, 0
-    while True:
-        result = sim.step(oracle.act(sim.car_state()).action)
-        total, steps = total + result.reward, steps + 1
-        if result.terminated or result.truncated:
-            sim.close()
-            return seed, total, result.lap_finished, steps
+def drive(args: tuple[str, int]) -> DriveResult:
+    name, seed = args
+    sim = CarRacingSimulator(top_frames=False)
+    try:
+        sim.reset(seed)
+        track = sim.track()
+        oracle, score = make_oracle(track, name), Score(track[:, 2:4])
+        while True:
+            result = sim.step(oracle.act(sim.car_state()).action)
+            score.step(result.reward, sim.car_state().position)
+            if result.terminated or result.truncated:
+                return score.result(seed, sim.tiles_visited(), result.lap_finished)
+    finally:
+        sim.close()
+
+
+def summary(results: list[DriveResult]) -> dict:
+    rewards = np.array([r.reward for r in results])
+    laps = [r for r in results if r.lap_finished]
+    off = np.array([r.off_road_fraction for r in results])
+    return {
+        "reward": float(rewards.mean()),
+        "std": float(rewards.std()),
+        "min": float(rewards.min()),
+        "laps": len(laps),
+        "steps_per_lap": float(np.mean([r.steps for r in laps])) if laps else float("nan"),
+        "off_road": float(off.mean()),
+        "off_road_max": float(off.max()),
+        "unfinished": [r.seed for r in results if not r.lap_finished],
+    }
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=8)
+    parser.add_argument("--tracks", type=int, default=100)
+    parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
-    with mp.get_context("spawn").Pool(2) as pool:
-        results = pool.map(drive, range(args.seeds))
-    for seed, total, lap, steps in results:
+    seeds = held_out_seeds(args.tracks)
+    flags = ", ".join(k for k, on in cpu_features().items() if on)
+    print(f"CPU: {cpu_name()} ({flags}); {args.workers} worker processes")
+    print(f"held-out tracks {seeds[0]}–{seeds[-1]} ({len(seeds)}), ≤ 1000 steps each\n")
+    stats, walls = {}, {}
+    with mp.get_context("spawn").Pool(args.workers) as pool:
+        for name in ORACLES:
+            start = time.perf_counter()
+            stats[name] = summary(pool.map(drive, [(name, s) for s in seeds]))
+            walls[name] = time.perf_counter() - start
+    for name in ORACLES:
+        s = stats[name]
         print(
-            f"seed {seed}: return {total:6.1f}  lap {'finished' if lap else 'NOT finished'}  {steps} steps"
+            f"{name:8s} reward {s['reward']:6.1f} ± {s['std']:5.1f} (min {s['min']:6.1f})  "
+            f"laps {s['laps']}/{len(seeds)}  steps/lap {s['steps_per_lap']:5.1f}  "
+            f"off-road {s['off_road']:.2%} (worst track {s['off_road_max']:.2%})  "
+            f"{walls[name]:.0f} s"
         )
-    returns = np.array([r[1] for r in results])
-    laps = sum(r[2] for r in results)
-    print(f"mean return {returns.mean():.1f} (min {returns.min():.1f}), laps {laps}/{len(results)}")
+        if s["unfinished"]:
+            print(f"         unfinished: {', '.join(map(str, s['unfinished']))}")
+    old, new = stats["pursuit"], stats["racing"]
+    print(
+        f"\nracing vs pursuit: reward {new['reward'] - old['reward']:+.1f} "
+        f"(× {new['reward'] / old['reward']:.3f}), laps {new['laps'] - old['laps']:+d}, "
+        f"steps/lap {new['steps_per_lap'] - old['steps_per_lap']:+.1f} "
+        f"(× {new['steps_per_lap'] / old['steps_per_lap']:.3f}), off-road "
+        f"{(new['off_road'] - old['off_road']) * 100:+.2f} points"
+    )
 
 
 if __name__ == "__main__":
