@@ -50,7 +50,7 @@ from gazedrive.errors import GazedriveError
 from gazedrive.gaze.live.window import HumanView
 from gazedrive.gaze.stream import GazeStream
 from gazedrive.sim.cameras import make_camera
-from gazedrive.sim.oracle import PurePursuitOracle
+from gazedrive.sim.oracles import Oracle, make_oracle
 from gazedrive.sim.recorder import EpisodeRecorder
 
 if TYPE_CHECKING:  # annotations only: the Tobii recorder is imported where one is used
@@ -173,7 +173,7 @@ def drive_human(
             frame,
             screen,
             inputs,
-            PurePursuitOracle(track),
+            make_oracle(track),
             recorder,
             events or pygame.event.get,
             clock,
@@ -208,7 +208,7 @@ def _drive_loop(
     frame: np.ndarray,
     screen,
     inputs: KeyboardMouse,
-    oracle: PurePursuitOracle,
+    oracle: Oracle,
     recorder: EpisodeRecorder,
     events: Callable[[], list],
     clock: Callable[[], float],
