@@ -7,12 +7,14 @@ from __future__ import annotations
 import hashlib
 import itertools
 from collections import OrderedDict
+from pathlib import Path
 
 import numpy as np
 import torch
 from torch import nn
 
 from gazedrive.data.frames import frames_to_input, stack_history
+from gazedrive.data.rowcache import DiskRows, RowCache
 from gazedrive.models.attention import (
     TRAINING_ONLY_FUSIONS,
     fusion_channels,
@@ -81,13 +83,7 @@ def precompute_attention(
     with the same frozen net, and recomputing them would cost more than the round's
     training; a cached episode gives the very values a recomputation would."""
     model = model.eval()
-    kind = (
-        "autotasksal"
-        if isinstance(model, Net1)
-        else "salfcn"
-        if isinstance(model, SalFCN)
-        else "roadsal"
-    )
+    kind = attention_kind(model)
     if episodes is None:
         return _batched(kind, model, frames, batch_size)
     ids = episodes.numpy()
@@ -103,6 +99,46 @@ def precompute_attention(
     return torch.cat(outputs) if outputs else torch.zeros(0)
 
 
+def attention_kind(model: nn.Module) -> str:
+    if isinstance(model, Net1):
+        return "autotasksal"
+    return "salfcn" if isinstance(model, SalFCN) else "roadsal"
+
+
+@torch.inference_mode()
+def attention_row_bytes(model: nn.Module) -> int:
+    """Bytes of one frame's low-resolution attention (what :func:`precompute_attention`
+    keeps per frame), from one blank frame."""
+    out = low_res_attention(attention_kind(model.eval()), model, torch.zeros(1, 3, 96, 96))
+    return out.numel() * out.element_size()
+
+
+@torch.inference_mode()
+def precompute_attention_on_disk(
+    model: nn.Module,
+    frames: DiskRows,
+    episodes: list[int],
+    cache: Path,
+    batch_size: int,
+) -> DiskRows:
+    """:func:`precompute_attention` with ``episodes`` for frames kept on disk (one segment
+    per episode, in order): each episode's output, computed exactly as there, goes into the
+    row cache (keyed by the net's weights), so the values are the same and a later run with
+    the same frozen net (a DAgger round) reads them instead of recomputing."""
+    model = model.eval()
+    kind = attention_kind(model)
+    rows = RowCache(cache, {"rows": "attention", "model": model_key(model, batch_size)})
+    headers = [
+        rows.entry(
+            i,
+            [frames.paths[k]],  # the episode's frame rows: rebuilt with them
+            lambda k=k: {"attn": _batched(kind, model, frames.segment(k), batch_size).numpy()},
+        )
+        for k, i in enumerate(episodes)
+    ]
+    return rows.columns(episodes, headers)["attn"]
+
+
 def _batched(kind: str, model: nn.Module, frames: torch.Tensor, batch_size: int) -> torch.Tensor:
     outputs = []
     for start in range(0, len(frames), batch_size):
@@ -116,6 +152,15 @@ def _digest(tensor: torch.Tensor) -> str:
     return f"{data.shape}:{hashlib.blake2b(data.tobytes(), digest_size=16).hexdigest()}"
 
 
+def model_key(model: nn.Module, batch_size: int) -> str:
+    """The net's class, batch size and a digest of its weights: what its outputs depend on."""
+    digest = hashlib.blake2b(digest_size=16)
+    for name, tensor in model.state_dict().items():
+        digest.update(name.encode())
+        digest.update(np.ascontiguousarray(tensor.detach().cpu().numpy()).tobytes())
+    return f"{type(model).__name__}:{batch_size}:{digest.hexdigest()}"
+
+
 class AttentionCache:
     """Per-episode attention outputs of the last :attr:`models` frozen nets used (keyed by
     their weights and the batch size, then by the episode's frame bytes)."""
@@ -126,11 +171,7 @@ class AttentionCache:
         self._entries: OrderedDict[str, dict[str, torch.Tensor]] = OrderedDict()
 
     def for_model(self, model: nn.Module, batch_size: int) -> dict[str, torch.Tensor]:
-        digest = hashlib.blake2b(digest_size=16)
-        for name, tensor in model.state_dict().items():
-            digest.update(name.encode())
-            digest.update(np.ascontiguousarray(tensor.detach().cpu().numpy()).tobytes())
-        key = f"{type(model).__name__}:{batch_size}:{digest.hexdigest()}"
+        key = model_key(model, batch_size)
         entry = self._entries.pop(key, None) or {}
         self._entries[key] = entry  # most recent last
         while len(self._entries) > self.models:

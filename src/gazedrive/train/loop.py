@@ -257,11 +257,12 @@ def prepare_run(run: Path, resume: bool, overwrite: bool, ctx: DistContext) -> N
         run.mkdir(parents=True, exist_ok=True)
 
 
-# A run resumes with more (or fewer) --epochs, which do not change the epochs already trained;
+# A run resumes with more (or fewer) --epochs, which do not change the epochs already trained,
+# and with another --memory-budget-gb (in memory or on disk, the batches are the same);
 # an option its checkpoint lacks predates that option: the run used its default.
 TRAIN_RESUME = ResumeRule(
     "training",
-    ignored=frozenset({"epochs"}),
+    ignored=frozenset({"epochs", "memory_budget_gb"}),  # storage leaves every batch as it is
     missing="default",
     option_names=option_names(TrainOptions, exclude=("task", "world_size")),
     hint="use the original ones or train into another --out",
@@ -290,6 +291,8 @@ def run_description(config: TrainConfig, task: Task) -> dict[str, Any]:
         "frame_shape": task.frame_shape,  # as the camera renders them (the pipeline's input)
         "hud_rows": task.hud_rows,
         "camera": task.camera,
+        # In memory or from the row cache, and why (a task built by hand holds tensors).
+        "data_loading": getattr(task, "data_loading", {"storage": "memory"}),
         "fit_samples": datasets.data_size(task.fit_data),
         "val_samples": datasets.data_size(task.val_data),
         "versions": {"gazedrive": __version__, "torch": torch.__version__},

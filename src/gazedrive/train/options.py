@@ -191,6 +191,21 @@ class TrainOptions(StageConfig):
             "default_text": "torch's; torchrun sets 1",
         },
     )
+    memory_budget_gb: float = field(
+        default=0.0,
+        metadata={
+            "help": "training data up to this many GB (frames, targets, maps) is held in "
+            "memory; a larger dataset is written once, episode by episode, to an uncompressed "
+            "row cache (DATA/.cache/rows; for a read-only dataset $GAZEDRIVE_CACHE_DIR or "
+            "~/.cache/gazedrive) and each batch is read from it: the same batches bit "
+            "for bit, with memory bounded by the model and a batch, not the dataset; the "
+            "run's config.json records the choice under data_loading",
+            "positive": True,
+            "unset": 0,  # the default: decided at run time from the RAM available
+            "metavar": "GB",
+            "default_text": "half the RAM available at start",
+        },
+    )
     include_aug: bool = field(
         default=True,
         metadata={

@@ -16,8 +16,9 @@ import torch
 from torch import nn
 
 from gazedrive.data import datasets
-from gazedrive.data.frames import frames_to_input, history_index
+from gazedrive.data.frames import MODEL_SIZE, frames_to_input, history_index
 from gazedrive.data.reader import DatasetReader
+from gazedrive.data.rowcache import DiskRows
 from gazedrive.data.salmaps import SalmapsReader
 from gazedrive.errors import GazedriveError
 from gazedrive.models import losses
@@ -35,11 +36,16 @@ from gazedrive.models.salfcn import SalFCN
 from gazedrive.train.config import TrainConfig
 from gazedrive.train.driver_inputs import (
     ATTENTION_BATCH,
+    attention_row_bytes,
     driver_config,
     driver_input,
     precompute_attention,
+    precompute_attention_on_disk,
 )
 from gazedrive.train.net2 import load_net2
+
+FRAME_BYTES = MODEL_SIZE * MODEL_SIZE * 3  # one uint8 frame as the models see it
+DRIVING_ROW_BYTES = FRAME_BYTES + 4 * 3 + 4 + 4  # + actions, speed, episode id
 
 
 def model_input(frames: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
@@ -52,8 +58,10 @@ class Task:
 
     module: nn.Module  # what the optimizer trains (may hold frozen parts)
     saved: nn.Module  # what weights.safetensors holds
-    fit_data: dict[str, torch.Tensor]
-    val_data: dict[str, torch.Tensor]
+    fit_data: dict[str, datasets.Column]  # tensors, or DiskRows read batch by batch
+    val_data: dict[str, datasets.Column]
+    cache: Path | None = None  # the row cache folder when the data is read from disk
+    data_loading: dict[str, Any]  # config.json's record of that choice
     resolved: dict[str, Any]  # config values the task resolved (e.g. the salmaps hash)
     metric_keys: tuple[str, ...] = ("loss",)  # the keys per_sample returns
     frame_shape: list[int]  # raw frames (H, W, 3) as the camera renders them
@@ -66,17 +74,30 @@ class Task:
         self.frame_shape, self.hud_rows = list(info.frame_shape), info.hud_rows
         self.camera = info.camera
 
-    def _load_driving_splits(self, config: TrainConfig, progress: bool) -> None:
-        """Frames and actions of the fit and validation episodes (drivers and Net1 share them)."""
+    def _choose_storage(
+        self, config: TrainConfig, reader: DatasetReader, rows: int, row_bytes: int
+    ) -> None:
+        """In memory, or the row cache: by the arrays' size against --memory-budget-gb."""
+        self.cache, self.data_loading = datasets.choose_storage(
+            reader.root, rows * row_bytes, config.memory_budget_gb
+        )
+
+    def _load_driving_splits(
+        self, config: TrainConfig, progress: bool, extra_row_bytes: int = 0
+    ) -> None:
+        """Frames and actions of the fit and validation episodes (drivers and Net1 share
+        them); ``extra_row_bytes``: what the task adds per frame (maps, attention)."""
         reader = DatasetReader(config.data)
         self._read_dataset_info(reader)
         fit, val = datasets.split_episodes(reader, config.val_fraction, config.split_seed)
         self.episodes = {"fit": fit, "val": val}
-        self.fit_data = datasets.load_driving(reader, fit, progress)
-        self.val_data = datasets.load_driving(reader, val, progress)
+        rows = datasets.episode_rows(reader, fit + val)
+        self._choose_storage(config, reader, rows, DRIVING_ROW_BYTES + extra_row_bytes)
+        self.fit_data = datasets.load_driving(reader, fit, progress, self.cache)
+        self.val_data = datasets.load_driving(reader, val, progress, self.cache)
 
     def batch(
-        self, data: dict[str, torch.Tensor], indices: torch.Tensor
+        self, data: dict[str, datasets.Column], indices: torch.Tensor
     ) -> dict[str, torch.Tensor]:
         """The samples ``indices`` of ``data`` (the fit or validation tensors)."""
         return datasets.take(data, indices)
@@ -107,10 +128,16 @@ class RoadSalTask(Task):
         fit, val = datasets.split_episodes(reader, config.val_fraction, config.split_seed)
         self.episodes = {"fit": fit, "val": val}
         size = RoadSalConfig().output_size
+        rows = datasets.episode_rows(reader, fit + val)
+        if config.include_aug:
+            rows += datasets.crop_rows(salmaps, fit)
+        self._choose_storage(config, reader, rows, FRAME_BYTES + 4 * size * size)
         self.fit_data = datasets.load_saliency(
-            reader, salmaps, fit, size, config.include_aug, progress
+            reader, salmaps, fit, size, config.include_aug, progress, self.cache
         )
-        self.val_data = datasets.load_saliency(reader, salmaps, val, size, False, progress)
+        self.val_data = datasets.load_saliency(
+            reader, salmaps, val, size, False, progress, self.cache
+        )
         torch.manual_seed(config.seed)
         self.module = self.saved = self.make_module()
         self.resolved = {"salmaps": salmaps.hash}
@@ -133,21 +160,27 @@ class SalFCNTask(RoadSalTask):
 
 class DriverTask(Task):
     def __init__(self, config: TrainConfig, progress: bool = False) -> None:
-        self._load_driving_splits(config, progress)
         self.kind, self.fusion = config.input, config.fusion
+        self.attention: nn.Module | None = None
+        extra = 8 * config.history if config.history > 1 else 0  # the stacks' row index
+        if self.kind in NET_INPUTS:
+            self.attention = self._attention_net(config)
+            extra += attention_row_bytes(self.attention)
+        elif self.kind == "gaze":
+            extra += 2 * 96 * 96  # float16 maps
+        self._load_driving_splits(config, progress, extra)
         self.floor = map_floor(
             config.input, config.fusion, config.roadsal_floor, config.fusion_floor
         )
-        self.attention: nn.Module | None = None
         self.resolved: dict[str, Any] = {}
-        if self.kind in NET_INPUTS:
-            self._load_attention(config)
+        if self.attention is not None:
+            self._precompute_attention()
         elif self.kind == "gaze":  # the true gaze maps: in the loss, or beside the frame
             reader = DatasetReader(config.data)
             salmaps = SalmapsReader(reader.root, config.salmaps)
             for name, data in (("fit", self.fit_data), ("val", self.val_data)):
                 data["gaze"] = datasets.load_gaze_maps(
-                    reader, salmaps, self.episodes[name], 96, progress
+                    reader, salmaps, self.episodes[name], 96, progress, self.cache
                 )
             self.resolved = {"salmaps": salmaps.hash}
         self.history = config.history
@@ -172,22 +205,32 @@ class DriverTask(Task):
         if self.fusion == "coverage-loss":
             self.metric_keys = (*self.metric_keys, "coverage_loss")
 
-    def _load_attention(self, config: TrainConfig) -> None:
-        """The frozen RoadSal / Net1 / SalFCN, and its low-resolution output for every frame."""
+    def _attention_net(self, config: TrainConfig) -> nn.Module:
+        """The frozen RoadSal / Net1 / SalFCN of --input roadsal / autotasksal / salfcn."""
         source = Path(
             {"roadsal": config.roadsal, "autotasksal": config.net1}.get(self.kind, config.salfcn)
         )
         expected = {"roadsal": RoadSal, "autotasksal": Net1, "salfcn": SalFCN}[self.kind]
-        self.attention = load_model(source / WEIGHTS_FILE)
-        if not isinstance(self.attention, expected):
+        attention = load_model(source / WEIGHTS_FILE)
+        if not isinstance(attention, expected):
             raise GazedriveError(
-                f"{source / WEIGHTS_FILE}: holds a {type(self.attention).__name__}; "
+                f"{source / WEIGHTS_FILE}: holds a {type(attention).__name__}; "
                 f"--input {self.kind} needs a {expected.__name__} run"
             )
-        for data in (self.fit_data, self.val_data):
-            data["attn"] = precompute_attention(
-                self.attention, data["frames"], ATTENTION_BATCH, data["episode"]
-            )
+        return attention
+
+    def _precompute_attention(self) -> None:
+        """The attention net's low-resolution output for every frame (on disk, into the
+        row cache, when the frames are there)."""
+        for name, data in (("fit", self.fit_data), ("val", self.val_data)):
+            if self.cache is not None and isinstance(data["frames"], DiskRows):
+                data["attn"] = precompute_attention_on_disk(
+                    self.attention, data["frames"], self.episodes[name], self.cache, ATTENTION_BATCH
+                )
+            else:
+                data["attn"] = precompute_attention(
+                    self.attention, data["frames"], ATTENTION_BATCH, data["episode"]
+                )
 
     metric_keys = ("loss", "mse_steer", "mse_gas", "mse_brake")
 
@@ -280,7 +323,7 @@ class AutoTaskSalTask(Task):
 
 
 @torch.inference_mode()
-def raw_mse(driver: nn.Module, data: dict[str, torch.Tensor], batch_size: int) -> float:
+def raw_mse(driver: nn.Module, data: dict[str, datasets.Column], batch_size: int) -> float:
     """Net2's (Model1's) action MSE on raw frames: the reference LOSS2 is compared with."""
     total, n = 0.0, 0
     for start in range(0, datasets.data_size(data), batch_size):
