@@ -55,6 +55,19 @@ def test_attention_maps_of_64px_frames_come_back_at_64px(hood64):
         assert set(scores) == set(METRICS) and all(np.isfinite(v) for v in scores.values())
 
 
+@pytest.mark.parametrize("stride", [1, 4, 7])
+def test_a_stride_picked_while_reading_keeps_the_frames_a_stride_of_all_keeps(hood64, stride):
+    """Evaluation keeps every stride-th frame with gaze episode by episode (a large test set
+    is never held whole): the same frames, maps and fixations as striding the whole set."""
+    reader, salmaps, _ = hood64
+    episodes = reader.episode_indices()
+    whole = saliency_eval.ground_truth(reader, salmaps, episodes)
+    picked = saliency_eval.ground_truth(reader, salmaps, episodes, stride)
+    assert len(picked[0]) == len(range(0, len(whole[0]), stride))
+    for a, b in zip(whole, picked, strict=True):
+        np.testing.assert_array_equal(a[::stride], b)
+
+
 def test_evaluate_saliency_runs_on_a_64px_hood_dataset(hood64):
     reader, salmaps, runs = hood64
     episodes = reader.episode_indices()

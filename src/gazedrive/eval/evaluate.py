@@ -141,9 +141,9 @@ def saliency(
     train: list[int],
     config: EvaluateConfig,
 ) -> tuple[dict, dict]:
-    frames, maps, fix = saliency_eval.ground_truth(reader, salmaps, test)
-    keep = slice(None, None, config.saliency_stride)
-    frames, maps, fix = frames[keep], maps[keep], fix[keep]
+    # Every saliency_stride-th test frame with gaze, picked while reading: a large test set
+    # is never held whole.
+    frames, maps, fix = saliency_eval.ground_truth(reader, salmaps, test, config.saliency_stride)
     hud = reader.dataset_info.hud_rows
     results = {"frames": len(maps), "models": {}, "baselines": {}}
     results["baselines"] = saliency_eval.baseline_scores(

@@ -78,18 +78,23 @@ def centre_prior(height: int, width: int) -> np.ndarray:
 
 
 def ground_truth(
-    reader: DatasetReader, salmaps: SalmapsReader, episodes: Iterable[int]
+    reader: DatasetReader, salmaps: SalmapsReader, episodes: Iterable[int], stride: int = 1
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(frames, maps, fixations (row, col)) of the frames with valid gaze."""
+    """(frames, maps, fixations (row, col)) of every ``stride``-th frame with valid gaze,
+    counted across the episodes in order; kept episode by episode as they are read, so
+    only the kept frames are ever held together, whatever the test set's size."""
     frames, maps, fixations = [], [], []
+    seen = 0  # valid frames before this episode
     for index in episodes:
         sal = salmaps.load(index)
-        valid = np.asarray(sal.valid, dtype=bool)
-        if not valid.any():
+        valid = np.flatnonzero(np.asarray(sal.valid, dtype=bool))
+        keep = valid[(-seen) % stride :: stride]
+        seen += len(valid)
+        if not len(keep):
             continue
-        frames.append(reader.load_frames(index)[valid])
-        maps.append(sal.maps[valid].astype(np.float32))
-        gaze = sal.gaze[valid]
+        frames.append(reader.load_frames(index)[keep])
+        maps.append(sal.maps[keep].astype(np.float32))
+        gaze = sal.gaze[keep]
         h, w = sal.maps.shape[1:]
         rows = np.clip(np.floor(gaze[:, 1]), 0, h - 1).astype(int)
         cols = np.clip(np.floor(gaze[:, 0]), 0, w - 1).astype(int)
