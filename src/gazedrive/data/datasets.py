@@ -93,10 +93,14 @@ def load_driving(
     desc = "loading episodes"
     if cache is not None:
         recipe = {"rows": "driving", "hud_rows": reader.dataset_info.hud_rows}
-        sources = lambda i: [_data_file(reader, i), _frames_file(reader, i)]  # noqa: E731
-        return _cached(
-            cache, recipe, episodes, sources, lambda i: _driving_episode(reader, i), desc, progress
-        )
+
+        def sources(i: int) -> list[Path]:
+            return [_data_file(reader, i), _frames_file(reader, i)]
+
+        def build(i: int) -> dict[str, torch.Tensor | np.ndarray]:
+            return _driving_episode(reader, i)
+
+        return _cached(cache, recipe, episodes, sources, build, desc, progress)
     parts = [_driving_episode(reader, i) for i in _bar(episodes, desc, progress)]
     return {
         "frames": torch.cat([p["frames"] for p in parts]),
@@ -147,7 +151,10 @@ def load_saliency(
     ``cache`` both stay on disk (:class:`DiskRows`), the same values.
     """
     desc = "loading saliency"
-    build = lambda i: _saliency_episode(reader, salmaps, i, target_size, include_aug)  # noqa: E731
+
+    def build(i: int) -> dict[str, torch.Tensor]:
+        return _saliency_episode(reader, salmaps, i, target_size, include_aug)
+
     if cache is not None:
         recipe = {
             "rows": "saliency",
@@ -156,7 +163,10 @@ def load_saliency(
             "target_size": target_size,
             "include_aug": include_aug,
         }
-        sources = lambda i: [_frames_file(reader, i), _salmaps_file(salmaps, i)]  # noqa: E731
+
+        def sources(i: int) -> list[Path]:
+            return [_frames_file(reader, i), _salmaps_file(salmaps, i)]
+
         data = _cached(cache, recipe, episodes, sources, build, desc, progress)
     else:
         parts = [build(i) for i in _bar(episodes, desc, progress)]
@@ -186,10 +196,16 @@ def load_gaze_maps(
     """The true gaze map of every frame of ``episodes``, in :func:`load_driving`'s row order:
     float16 (N, size, size), area-resampled, all zero where a frame has no valid gaze."""
     desc = "loading gaze maps"
-    build = lambda i: _gaze_episode(reader, salmaps, i, size)  # noqa: E731
+
+    def build(i: int) -> dict[str, torch.Tensor]:
+        return _gaze_episode(reader, salmaps, i, size)
+
     if cache is not None and episodes:
         recipe = {"rows": "gaze", "salmaps": salmaps.hash, "size": size}
-        sources = lambda i: [_data_file(reader, i), _salmaps_file(salmaps, i)]  # noqa: E731
+
+        def sources(i: int) -> list[Path]:
+            return [_data_file(reader, i), _salmaps_file(salmaps, i)]
+
         return _cached(cache, recipe, episodes, sources, build, desc, progress)["gaze"]
     maps = [build(i)["gaze"] for i in _bar(episodes, desc, progress)]
     return torch.cat(maps) if maps else torch.zeros(0, size, size, dtype=torch.float16)
