@@ -20,8 +20,8 @@ examples:
 Trains Model1 and one driver per fusion variant (multiply = the paper's Model2 with
 --maps roadsal, floor, channel, two-stream with each of --maps: the reproduction's RoadSal
 or Net1, or gaze, the true gaze map, which in closed loop is the synthetic driver's map of
-the true state: the perfect-gaze upper bound; coverage-loss and gaze-dropout with the true
-gaze maps, used in training only) on
+the true state: the perfect-gaze upper bound; coverage-loss, gaze-dropout and gaze-reg with
+the true gaze maps, used in training only) on
 RUN_DIR/data, over the same seeds and data order; evaluates each offline (eq. 6 on the test
 episodes) and in closed loop on the held-out tracks; writes OUT/study.json and the table
 OUT/study.md: mean and 95 % t interval over seeds, and the paired difference to Model1.
@@ -45,7 +45,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "fusion",
         help="every way of fusing the map into the driver, over seeds, against Model1",
         description="The fusion study: multiply, floor, channel, two-stream, coverage-loss, "
-        "gaze-dropout against Model1, offline and in closed loop.",
+        "gaze-dropout, gaze-reg against Model1, offline and in closed loop.",
         epilog=EPILOG,
     )
     f.add_argument("root", metavar="RUN_DIR", help="a reproduction folder (gazedrive reproduce)")

@@ -20,7 +20,11 @@ How the map enters the driver (``fusion``, beyond the paper; the study of issue 
   own convolution tower, their features averaged (AGIL, Zhang et al. 2018);
 - ``coverage-loss`` and ``gaze-dropout``: the map shapes training only (an auxiliary loss on
   the convolution activations, Saran et al. 2021; dropout that keeps more units near the
-  gaze, Chen et al. 2019); the driver sees the raw frame and needs no map when it drives.
+  gaze, Chen et al. 2019); the driver sees the raw frame and needs no map when it drives;
+- ``gaze-reg``: training only too: GABRIL's regulariser (Banayeeanzade et al. 2025), the
+  squared error between the gaze map and a map of the driver's own last-convolution
+  activations (:func:`gazedrive.models.losses.gaze_reg_loss`, which says how it differs
+  from the coverage loss).
 """
 
 from __future__ import annotations
@@ -35,8 +39,16 @@ INPUT_KINDS = ("raw", "roadsal", "autotasksal", "salfcn", "gaze")
 # gaze map, given beside the frame (the dataset's maps in training, the synthetic driver's
 # map of the true state in closed loop: the perfect-gaze upper bound).
 NET_INPUTS = ("roadsal", "autotasksal", "salfcn")
-FUSIONS = ("multiply", "floor", "channel", "two-stream", "coverage-loss", "gaze-dropout")
-TRAINING_ONLY_FUSIONS = ("coverage-loss", "gaze-dropout")  # the driving pipeline is raw
+FUSIONS = (
+    "multiply",
+    "floor",
+    "channel",
+    "two-stream",
+    "coverage-loss",
+    "gaze-dropout",
+    "gaze-reg",
+)
+TRAINING_ONLY_FUSIONS = ("coverage-loss", "gaze-dropout", "gaze-reg")  # the driving pipeline is raw
 FUSION_CHANNELS = {"channel": 4, "two-stream": 6}  # per frame; 3 for the others
 
 

@@ -39,7 +39,10 @@ frame × map, each through its own copy of the convolutions, and averages the tw
 maps (AGIL); ``coverage_head`` adds a 1×1 convolution on the second convolution's 21×21
 activations whose spatial softmax the coverage loss compares with the gaze map (used in
 training only: 37 parameters the driving pipeline ignores); ``predict(..., keep=)`` applies
-gaze-modulated dropout to the first two convolutions' activations during training.
+gaze-modulated dropout to the first two convolutions' activations during training;
+``predict`` also returns the last convolution's activations (64 × 5 × 5, what the FC layers
+read), the map GABRIL's gaze regularisation shapes (:func:`gazedrive.models.losses.gaze_reg_loss`:
+no parameters of its own).
 """
 
 from __future__ import annotations
@@ -99,6 +102,9 @@ class DriverOutput(NamedTuple):
     actions: torch.Tensor  # (N, 3)
     speed: torch.Tensor | None  # (N,) normalised, with speed_head
     coverage: torch.Tensor | None  # (N, h, w) logits over the coverage layer, with coverage_head
+    # (N, C, h, w): the last convolution's activations after ReLU, the map the FC part reads
+    # (two towers: their average); the gaze-reg fusion's loss is computed on it.
+    features: torch.Tensor
 
 
 def normalise_speed(speed: torch.Tensor) -> torch.Tensor:
@@ -138,7 +144,8 @@ class Driver(nn.Module):
         self, x: torch.Tensor, speed: torch.Tensor | None = None, keep: torch.Tensor | None = None
     ) -> DriverOutput:
         """Actions (N, 3), and with ``speed_head`` the predicted normalised speed (N,), with
-        ``coverage_head`` the coverage logits (N, 21, 21). ``keep`` (N, 1, H, W): gaze
+        ``coverage_head`` the coverage logits (N, 21, 21); always the last convolution's
+        activations (N, 64, 5, 5). ``keep`` (N, 1, H, W): gaze
         dropout's keep probabilities at the input's resolution (training only)."""
         x = x * 2.0 - 1.0
         coverage = None
@@ -150,6 +157,7 @@ class Driver(nn.Module):
             raw, masked = (x[:, :, i : i + 3].reshape(n, c // 2, h, w) for i in (0, 3))
             a, coverage = self._tower(self.convs, raw, keep)
             x = (a + self._tower(self.convs_b, masked, keep)[0]) * 0.5
+        conv_map = x
         features = x.flatten(1)
         x = features
         if self.speed_in is not None:
@@ -159,7 +167,7 @@ class Driver(nn.Module):
         for fc in self.fcs:
             x = F.relu(fc(x))
         predicted_speed = None if self.speed_out is None else self.speed_out(features)[:, 0]
-        return DriverOutput(self.head(x), predicted_speed, coverage)
+        return DriverOutput(self.head(x), predicted_speed, coverage, conv_map)
 
     def _tower(
         self, convs: nn.ModuleList, x: torch.Tensor, keep: torch.Tensor | None

@@ -14,6 +14,9 @@ training (``gazedrive.train.tasks``) calls and the by-hand tests check.
 - :func:`coverage_loss` — the coverage-based gaze loss (Saran et al. 2021, as their
   reference code computes it): KL(gaze ‖ softmax of the driver's coverage logits), the gaze
   map area-resampled to the logits' side and normalised to sum 1.
+- :func:`gaze_reg_loss` — GABRIL's gaze regularisation (Banayeeanzade et al. 2025, as their
+  reference code computes it): MSE between the gaze map and a map made from the driver's
+  last convolution activations themselves (:func:`activation_map`), no extra parameters.
 - :func:`kld_cc_loss` — SalFCN's saliency loss, KLD(target ‖ prediction) − CC, on maps
   normalised to sum 1 (the prediction is a log-density).
 - :func:`gaze_keep` — gaze-modulated dropout's keep probability, ``p_min + (1 − p_min)·g``
@@ -129,6 +132,71 @@ def gaze_keep(gaze: torch.Tensor, keep_min: float) -> torch.Tensor:
     peak = g.amax(dim=(2, 3), keepdim=True)
     g = torch.where(peak > 0, g / peak.clamp_min(1e-12), torch.ones_like(g))
     return keep_min + (1.0 - keep_min) * g
+
+
+GAZE_REG_BETA = 50.0  # GABRIL's softmax temperature (their --gaze_beta default)
+GAZE_REG_WEIGHT = 10.0  # GABRIL's λ beside the action MSE (their --gaze_lambda default)
+
+
+def activation_map(
+    features: torch.Tensor, size: tuple[int, int] | torch.Size, beta: float = GAZE_REG_BETA
+) -> torch.Tensor:
+    """GABRIL's saliency map of a network's own activations: (N, C, h, w) → (N, H, W) in
+    [0, 1]. The absolute activations summed over the channels, a softmax over the h·w
+    positions at temperature ``beta``, bicubic upsampling to ``size``, and min–max
+    normalisation per frame (0 at the coldest pixel, 1 at the hottest).
+
+    Upsampling is linear and min–max ignores a positive scale, so the softmax's denominator
+    cancels: the map is ``minmax(up(exp(s / β)))`` for the channel sums s, and β only sets
+    the contrast (a cell Δ hotter weighs exp(Δ / β) more). The softmax is how it is computed
+    because it subtracts the maximum first, so exp cannot overflow. Gradients flow through
+    every step (the minimum and maximum included), as in the reference."""
+    if features.ndim != 4:
+        raise ValueError(f"features must be (N, C, h, w), got shape {tuple(features.shape)}")
+    if not beta > 0:
+        raise ValueError(f"beta must be > 0, got {beta}")
+    sums = features.float().abs().sum(1)
+    n, h, w = sums.shape
+    heat = torch.softmax(sums.reshape(n, h * w) / beta, dim=1).reshape(n, 1, h, w)
+    if (h, w) != tuple(size):
+        heat = F.interpolate(heat, size=tuple(size), mode="bicubic", align_corners=False)
+    flat = heat.flatten(1)
+    low, high = flat.amin(1, keepdim=True), flat.amax(1, keepdim=True)
+    # A flat map (every cell equal: dead activations) has no hottest pixel; the guard makes it
+    # all 0 instead of 0 / 0 (the reference divides unguarded).
+    return ((flat - low) / (high - low).clamp_min(1e-12)).reshape(n, *tuple(size))
+
+
+def gaze_reg_loss(
+    features: torch.Tensor,
+    gaze: torch.Tensor,
+    beta: float = GAZE_REG_BETA,
+    reduction: str = "mean",
+) -> torch.Tensor:
+    """GABRIL's regulariser per sample: the mean over pixels of (M − G)², M the
+    :func:`activation_map` of ``features`` (N, C, h, w) at the gaze map's size, G the gaze
+    map (N, H, W) ≥ 0 divided by its peak (so both maps run from 0 to 1). A frame without
+    gaze (all-zero map) gives 0, as :func:`coverage_loss` does; the reference leaves such
+    frames out of its batch mean instead. The gaze map is a constant: only M carries a
+    gradient.
+
+    How it differs from :func:`coverage_loss` (Saran et al. 2021): coverage trains an added
+    1×1 convolution on the second convolution's activations (21×21) and compares that head's
+    spatial softmax with the gaze, pooled down to 21×21, by KL(gaze ‖ head); the head can
+    learn to match the gaze while the features stay as they were. GABRIL adds no
+    parameters: the map is the last convolution's activations (the ones the FC layers read)
+    themselves, upsampled to the gaze map's resolution, compared by squared error, so the
+    only way to lower it is to make the driver's own features strong where the gaze is and
+    weak elsewhere."""
+    if gaze.ndim != 3 or gaze.shape[0] != features.shape[0]:
+        raise ValueError(
+            f"gaze must be (N, H, W) with N = {features.shape[0]}, got {tuple(gaze.shape)}"
+        )
+    m = activation_map(features, gaze.shape[-2:], beta).flatten(1)
+    g = gaze.float().flatten(1)
+    peak = g.amax(1, keepdim=True)
+    per_sample = (m - g / peak.clamp_min(1e-12)).pow(2).mean(1)
+    return _reduce(torch.where(peak[:, 0] > 0, per_sample, torch.zeros_like(per_sample)), reduction)
 
 
 def kld_cc_loss(

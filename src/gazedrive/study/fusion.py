@@ -12,8 +12,8 @@ A variant is a fusion and the map it uses: the input-time fusions (multiply, flo
 channel, two-stream) take each of ``--maps``: the reproduction's RoadSal, Net1 or SalFCN,
 or ``gaze``, the true gaze map — in closed loop the synthetic driver's map of the true
 state (:mod:`gazedrive.eval.perfect_gaze`): the perfect-gaze upper bound. The training-only
-ones (coverage-loss, gaze-dropout) take the true gaze maps by default, as their papers do,
-and drive from raw frames. ``--rows fusion:map ...`` adds single rows beyond that grid.
+ones (coverage-loss, gaze-dropout, gaze-reg) take the true gaze maps by default, as their
+papers do, and drive from raw frames. ``--rows fusion:map ...`` adds single rows beyond that grid.
 Every run folder, and every run's evaluation, is kept under ``OUT/``, so a killed study
 continues where it stopped; a study rerun with more rows or seeds reuses the runs it already
 has, and one with other closed-loop sizes (--tracks, --max-steps) drives its runs again

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 from gazedrive.config import StageConfig
 from gazedrive.models.attention import FUSIONS
-from gazedrive.models.losses import LOSS1_KINDS
+from gazedrive.models.losses import GAZE_REG_BETA, GAZE_REG_WEIGHT, LOSS1_KINDS
 from gazedrive.train.defaults import (
     DEFAULT_LAMBDA1,
     DEFAULT_LAMBDA2,
@@ -39,7 +39,7 @@ class TrainOptions(StageConfig):
         metadata={
             "help": "raw frames (Model1), × RoadSal map (Model2), × Net1 map (Model3), "
             "× SalFCN map (the saliency model that beats the mean map); "
-            "gaze: the dataset's true gaze maps (with coverage-loss or gaze-dropout they shape "
+            "gaze: the dataset's true gaze maps (with coverage-loss, gaze-dropout or gaze-reg they shape "
             "training only; with the other fusions the driver is the perfect-gaze upper "
             "bound, given the synthetic gaze map of the true state when it drives)",
             "choices": TRAIN_INPUTS,
@@ -52,7 +52,8 @@ class TrainOptions(StageConfig):
             "help": "how the map enters the driver: multiply (the paper), floor (× α + "
             "(1 − α)·map), channel (a 4th input channel), two-stream (raw and × map, features "
             "averaged: AGIL), coverage-loss (an auxiliary loss on the conv activations), "
-            "gaze-dropout (dropout keeping more near the gaze); the last two use the map in "
+            "gaze-dropout (dropout keeping more near the gaze), gaze-reg (GABRIL: the last "
+            "conv activations' map pulled toward the gaze map); the last three use the map in "
             "training only",
             "choices": FUSIONS,
             "tasks": ("driver",),
@@ -74,6 +75,24 @@ class TrainOptions(StageConfig):
             "reference code's default)",
             "tasks": ("driver",),
             "range": (0, MAX_LOSS_WEIGHT),
+        },
+    )
+    gaze_reg_weight: float = field(
+        default=GAZE_REG_WEIGHT,
+        metadata={
+            "help": "--fusion gaze-reg: weight λ of the gaze regulariser beside the action MSE "
+            "(10, GABRIL's default)",
+            "tasks": ("driver",),
+            "range": (0, MAX_LOSS_WEIGHT),
+        },
+    )
+    gaze_reg_beta: float = field(
+        default=GAZE_REG_BETA,
+        metadata={
+            "help": "--fusion gaze-reg: softmax temperature β of the activation map (50, "
+            "GABRIL's default; smaller: a sharper map)",
+            "tasks": ("driver",),
+            "positive": True,
         },
     )
     gaze_keep_min: float = field(

@@ -167,10 +167,13 @@ class DriverTask(Task):
             self.module.load_state_dict(start.state_dict())
         self.speed_weight = config.speed_loss_weight
         self.coverage_weight, self.keep_min = config.coverage_weight, config.gaze_keep_min
+        self.gaze_reg_weight, self.gaze_reg_beta = config.gaze_reg_weight, config.gaze_reg_beta
         if config.speed_head:
             self.metric_keys = (*self.metric_keys, "speed_loss")
         if self.fusion == "coverage-loss":
             self.metric_keys = (*self.metric_keys, "coverage_loss")
+        if self.fusion == "gaze-reg":
+            self.metric_keys = (*self.metric_keys, "gaze_reg_loss")
 
     def _load_attention(self, config: TrainConfig) -> None:
         """The frozen RoadSal / Net1 / SalFCN, and its low-resolution output for every frame."""
@@ -210,7 +213,7 @@ class DriverTask(Task):
         keep = None
         if self.fusion == "gaze-dropout":
             keep = losses.gaze_keep(self.training_map(batch), self.keep_min).to(dtype)
-        predicted, speed, coverage = model.predict(x, batch["speed"], keep)
+        predicted, speed, coverage, features = model.predict(x, batch["speed"], keep)
         sq = losses.per_action_mse(predicted, batch["actions"], reduction="none")
         out = {
             "loss": losses.action_mse(predicted, batch["actions"], reduction="none"),  # eq. 4
@@ -228,6 +231,11 @@ class DriverTask(Task):
         if coverage is not None:
             out["coverage_loss"] = losses.coverage_loss(coverage, self.training_map(batch), "none")
             out["loss"] = out["loss"] + self.coverage_weight * out["coverage_loss"]
+        if self.fusion == "gaze-reg":  # GABRIL: the last conv's own map toward the gaze map
+            out["gaze_reg_loss"] = losses.gaze_reg_loss(
+                features, self.training_map(batch), self.gaze_reg_beta, "none"
+            )
+            out["loss"] = out["loss"] + self.gaze_reg_weight * out["gaze_reg_loss"]
         return out
 
     def training_map(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
