@@ -59,7 +59,7 @@ def build_report(root: str | Path) -> Path:
     closed_loop_section(doc, results, figures)
     best_drive(doc, out)
     dagger_section(doc, root, figures)
-    study_section(doc, root)
+    study_section(doc, root, figures)
     curves_section(doc, root, figures)
     if samples:
         attention_section(doc, samples, figures)

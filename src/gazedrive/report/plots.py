@@ -14,6 +14,7 @@ from matplotlib.ticker import MaxNLocator
 
 from gazedrive import machine
 from gazedrive.io import atomic_path
+from gazedrive.report.study_table import rho_text
 
 COLOURS = {"Model1": "#4C72B0", "Model2": "#DD8452", "Model3": "#55A868", "Oracle": "#8C8C8C"}
 
@@ -138,4 +139,31 @@ def dagger_curves(path: Path, curves: Mapping[str, Sequence[Mapping]]) -> Path:
     for ax in (left, right):
         ax.grid(alpha=0.3)
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))  # rounds are whole numbers
+    return _save(fig, path)
+
+
+def mse_reward_scatter(path: Path, correlation: Mapping) -> Path:
+    """Offline MSE (x) against closed-loop mean reward (y), one point per run, one colour per
+    variant; the title gives Spearman's ρ and its bootstrap interval (the fusion study's
+    ``mse_vs_reward``: ``points`` of variant, seed, mse, reward)."""
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    variants = list(dict.fromkeys(p["variant"] for p in correlation["points"]))
+    cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    markers = "osD^vP*Xh<>"
+    for i, name in enumerate(variants):
+        mine = [p for p in correlation["points"] if p["variant"] == name]
+        ax.scatter(
+            [p["mse"] for p in mine],
+            [p["reward"] for p in mine],
+            color=COLOURS.get(name, cycle[i % len(cycle)]),
+            marker=markers[(i // len(cycle)) % len(markers)],
+            label=name,
+            alpha=0.8,
+        )
+    ax.set_xlabel("offline MSE (eq. 6, test episodes)")
+    ax.set_ylabel("closed-loop mean reward")
+    ax.set_title(f"Does offline MSE predict driving? {rho_text(correlation)}", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=6, loc="center left", bbox_to_anchor=(1.01, 0.5))
+    fig.subplots_adjust(bottom=0.16)  # room under the x label for the CPU note
     return _save(fig, path)

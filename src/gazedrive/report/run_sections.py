@@ -17,6 +17,7 @@ from gazedrive.report.study_table import (
     BOUND_HEADER,
     HEADER,
     bound_rows,
+    correlation_line,
     study_caption,
     study_rows,
 )
@@ -147,8 +148,9 @@ def attention_section(doc: Document, samples: dict, figures: Path) -> None:
     )
 
 
-def study_section(doc: Document, root: Path) -> None:
-    """The fusion study's table, when ``gazedrive study fusion`` wrote ``root/study``."""
+def study_section(doc: Document, root: Path, figures: Path) -> None:
+    """The fusion study's table, when ``gazedrive study fusion`` wrote ``root/study``, and
+    whether offline MSE predicts driving over its runs (one line and a scatter)."""
     path = root / "study" / "study.json"
     if path.is_file():
         summary = read_json(path, "the fusion study")
@@ -163,3 +165,12 @@ def study_section(doc: Document, root: Path) -> None:
                 "what a perfect attention model would add."
             )
             doc.table(BOUND_HEADER, bounds)
+        line = correlation_line(summary)
+        if line:
+            doc.paragraph(line)
+            doc.figure(
+                plots.mse_reward_scatter(figures / "mse_vs_reward.png", summary["mse_vs_reward"]),
+                "Every run of the fusion study (variant × seed): offline MSE against mean "
+                "closed-loop reward. Spearman's ρ and its 95 % percentile bootstrap interval "
+                "over runs in the title; ρ < 0 means lower MSE goes with more reward.",
+            )

@@ -76,10 +76,55 @@ def markdown_table(header: list[str], rows: list[list[str]]) -> list[str]:
     return lines + ["| " + " | ".join(row) + " |" for row in rows]
 
 
+def rho_text(correlation: dict) -> str:
+    """``Spearman ρ = −0.42 [−0.70, −0.05], 35 runs``, or why there is no ρ."""
+    n = correlation["n"]
+    if correlation["rho"] is None:
+        return f"no Spearman ρ ({n} runs: it needs ≥ 3, with differing MSE and reward)"
+    interval = ""
+    if correlation["low"] is not None:
+        interval = f" [{correlation['low']:.2f}, {correlation['high']:.2f}]"
+    return f"Spearman ρ = {correlation['rho']:.2f}{interval}, {n} runs"
+
+
+def rho_verdict(correlation: dict) -> str:
+    """What the interval says: a relation only when it excludes 0 (ρ < 0: lower MSE, more
+    reward — offline MSE predicts driving)."""
+    low, high = correlation["low"], correlation["high"]
+    if correlation["rho"] is None or low is None or low <= 0 <= high:
+        return "no relation the runs can show (the interval includes 0)"
+    if high < 0:
+        return "lower offline MSE goes with more reward"
+    return "lower offline MSE goes with *less* reward"
+
+
+def correlation_line(summary: dict) -> str | None:
+    """The one line on whether offline MSE predicts driving; None for a study written before
+    it was computed."""
+    c = summary.get("mse_vs_reward")
+    if c is None:
+        return None
+    seeds = summary["seeds"]
+    runs = f"{c['n']} runs ({c['variants']} variants × {seeds} seed{'s' * (seeds != 1)})"
+    head = "Does offline MSE predict driving? Spearman's ρ of offline MSE with closed-loop mean"
+    if c["rho"] is None:
+        return f"{head} reward: none over {runs}; it needs ≥ 3 runs with differing values."
+    interval = ""
+    if c["low"] is not None:
+        interval = (
+            f" [{c['low']:.2f}, {c['high']:.2f}] (95 % percentile bootstrap over runs, "
+            f"{c['resamples']} resamples)"
+        )
+    return f"{head} reward over {runs}: {c['rho']:.2f}{interval}: {rho_verdict(c)}."
+
+
 def study_markdown(summary: dict) -> str:
     lines = [study_caption(summary), "", *markdown_table(HEADER, study_rows(summary))]
     bounds = bound_rows(summary)
     if bounds:
         lines += ["", "The perfect-gaze bound against each attention net (paired by seed):", ""]
         lines += markdown_table(BOUND_HEADER, bounds)
+    line = correlation_line(summary)
+    if line:
+        lines += ["", line]
     return "\n".join(lines) + "\n"

@@ -35,6 +35,7 @@ from gazedrive.data.reproduction import require_reproduction
 from gazedrive.errors import GazedriveError
 from gazedrive.eval.closed_loop import evaluate_closed_loop, held_out_seeds, summarise
 from gazedrive.eval.offline import evaluate_run
+from gazedrive.eval.rank_correlation import spearman_bootstrap
 from gazedrive.eval.stats import paired_difference, t_interval
 from gazedrive.io import atomic_write, read_json, write_json
 from gazedrive.models.attention import FUSIONS, TRAINING_ONLY_FUSIONS
@@ -53,6 +54,10 @@ MAP_RUNS = {
     "salfcn": ("salfcn", "salfcn"),
 }
 STUDY_FILE = "study.json"
+SCATTER_FILE = "mse_vs_reward.png"
+# The bootstrap of ρ(offline MSE, reward): resamples and seed, fixed so a rerun gives the
+# same interval.
+RHO_RESAMPLES, RHO_SEED = 10_000, 0
 EVAL_FILE = "study_eval.json"
 METRICS = ("mse", "reward", "lap_fraction", "laps_finished")
 # The closed-loop sizes a run's study_eval.json was driven with.
@@ -180,6 +185,7 @@ def study_fusion(
     root: str | Path, out: str | Path, config: FusionStudyConfig, progress: bool = True
 ) -> dict:
     """Train and evaluate every variant over the seeds; writes OUT/study.json and study.md."""
+    from gazedrive.report.plots import mse_reward_scatter  # matplotlib: not at CLI start
     from gazedrive.train.config import resolve_config
     from gazedrive.train.loop import fit
 
@@ -221,6 +227,7 @@ def study_fusion(
         results[variant.name].append({"seed": seed, **row})
     summary = summarise_study(results, config, rows)
     write_json(out / STUDY_FILE, summary)
+    mse_reward_scatter(out / SCATTER_FILE, summary["mse_vs_reward"])
     table = study_markdown(summary)
     atomic_write(out / "study.md", lambda tmp: tmp.write_text(table))  # never half a table
     return summary
@@ -287,7 +294,33 @@ def summarise_study(
             if same_fusion and net.options["input"] in MAP_RUNS:
                 net_rows = {r["seed"]: r for r in results[net.name]}
                 bounds[f"{bound.name} − {net.name}"] = _paired(results[bound.name], net_rows)
-    return {"config": asdict(config), "seeds": config.seeds, "table": table, "bounds": bounds}
+    return {
+        "config": asdict(config),
+        "seeds": config.seeds,
+        "table": table,
+        "bounds": bounds,
+        "mse_vs_reward": mse_vs_reward(results),
+    }
+
+
+def mse_vs_reward(results: dict[str, list[dict]]) -> dict:
+    """Does offline MSE predict driving? Spearman's ρ of offline MSE with closed-loop mean
+    reward over every run (variant × seed) and its percentile bootstrap interval over runs,
+    with the points themselves (for the scatter figure). A negative ρ: lower MSE, more
+    reward. Resampling runs treats them as independent, which runs of one variant (or one
+    seed) are not quite: the interval is descriptive."""
+    points = [
+        {"variant": name, "seed": r["seed"], "mse": r["mse"], "reward": r["reward"]}
+        for name, per_seed in results.items()
+        for r in per_seed
+    ]
+    rho = spearman_bootstrap(
+        np.array([p["mse"] for p in points], float),
+        np.array([p["reward"] for p in points], float),
+        resamples=RHO_RESAMPLES,
+        seed=RHO_SEED,
+    )
+    return {**rho.as_dict(), "variants": len(results), "points": points}
 
 
 def _paired(rows: list[dict], reference: dict[int, dict]) -> dict:
