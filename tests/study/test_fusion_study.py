@@ -119,6 +119,10 @@ def test_a_tiny_fusion_study_trains_evaluates_pairs_and_resumes(reproduction, tm
     )
     assert "not distinguishable" in (out / "study.md").read_text()  # 2 seeds: no call
     assert (out / "study.md").read_text() == study_markdown(summary)
+    # Issue 28.6: offline MSE against reward over the 4 runs, as a line and a figure.
+    assert summary["mse_vs_reward"]["n"] == 4
+    assert "Does offline MSE predict driving?" in (out / "study.md").read_text()
+    assert (out / "mse_vs_reward.png").read_bytes()[:4] == b"\x89PNG"
 
     stamp = (run / "weights.safetensors").stat().st_mtime_ns
     again = study_fusion(reproduction, out, config, progress=False)  # resumes: nothing retrains

@@ -148,7 +148,8 @@ def activation_map(
 
     Upsampling is linear and min–max ignores a positive scale, so the softmax's denominator
     cancels: the map is ``minmax(up(exp(s / β)))`` for the channel sums s, and β only sets
-    the contrast (a cell Δ hotter weighs exp(Δ / β) more). The softmax is how it is computed
+    the contrast (a cell Δ hotter weighs exp(Δ / β) more; with β far above the spread of s
+    the map is close to ``minmax(up(s))`` itself). The softmax is how it is computed
     because it subtracts the maximum first, so exp cannot overflow. Gradients flow through
     every step (the minimum and maximum included), as in the reference."""
     if features.ndim != 4:
@@ -182,12 +183,19 @@ def gaze_reg_loss(
 
     How it differs from :func:`coverage_loss` (Saran et al. 2021): coverage trains an added
     1×1 convolution on the second convolution's activations (21×21) and compares that head's
-    spatial softmax with the gaze, pooled down to 21×21, by KL(gaze ‖ head); the head can
-    learn to match the gaze while the features stay as they were. GABRIL adds no
-    parameters: the map is the last convolution's activations (the ones the FC layers read)
-    themselves, upsampled to the gaze map's resolution, compared by squared error, so the
-    only way to lower it is to make the driver's own features strong where the gaze is and
-    weak elsewhere."""
+    spatial softmax with the gaze, pooled down to 21×21, by KL(gaze ‖ head); the head may
+    weight the channels that already follow the gaze, and the others need not change.
+    GABRIL adds no parameters: the map is the last convolution's activations (the ones the
+    FC layers read) themselves, all channels summed, upsampled to the gaze map's resolution
+    and compared by squared error, so the only way to lower it is to make the driver's own
+    features strong where the gaze is and weak elsewhere.
+
+    From the reference code (GitHub Gonglitian/GABRIL-CARLA: ``get_gaze_mask`` in
+    ``vlm_gaze/data_utils/gaze_utils.py`` and the behavior-cloning trainer's ``Reg`` branch,
+    ``prob_dist_type`` MSE, its default; the KL / TV / JS options are not carried over):
+    ``loss = action MSE + λ · reg`` with λ = 10, β = 50. Here the map is coarser than
+    theirs (the PilotNet's last map is 64 × 5 × 5 at 96 px, theirs 20 × 38), and post-ReLU,
+    so the absolute value changes nothing; β = 50 was set for their encoder's scale."""
     if gaze.ndim != 3 or gaze.shape[0] != features.shape[0]:
         raise ValueError(
             f"gaze must be (N, H, W) with N = {features.shape[0]}, got {tuple(gaze.shape)}"
