@@ -65,13 +65,15 @@ def drive(
     camera: str = "top",
     frame_size: int = 96,
     top_frames: bool | None = None,
+    shift: tuple[str, ...] = (),
 ) -> DriveResult:
-    """Drive track ``seed`` alone; the policy sees the frames of ``camera`` and the speed.
+    """Drive track ``seed`` alone; the policy sees the frames of ``camera`` and the speed,
+    drawn under the visual ``shift`` (:mod:`gazedrive.sim.shifts`; default none).
 
     ``top_frames=True`` makes the env draw its top-down frame even for the hood camera, as
     every drive did before 2026-12-16 (``benchmarks/closed_loop.py``'s old-loop baseline)."""
-    view = CameraView(camera, frame_size)
-    sim = CarRacingSimulator(max_steps) if top_frames else view.simulator(max_steps)
+    view = CameraView(camera, frame_size, shift=tuple(shift))
+    sim = view.simulator(max_steps, top_frames=True if top_frames else None)
     try:
         frame = view.frame(sim, sim.reset(seed))
         score = Score(sim.track()[:, 2:4])
@@ -101,13 +103,14 @@ def evaluate_closed_loop(
     camera: str = "top",
     frame_size: int = 96,
     ray: str | None = None,
+    shift: tuple[str, ...] = (),
 ) -> list[dict]:
     """Drive every seed with the policy that ``make_policy()`` builds in each worker (e.g.
     ``RunPolicy(run)``; None: the oracle), batched over groups of tracks, seeing the frames
-    of ``camera`` at ``frame_size`` (the dataset's camera); one dict per seed. ``ray``
-    (auto, an address or local) drives the groups on a Ray cluster instead of ``workers``
-    processes."""
-    specs = [DriveSpec(seed=int(s), max_steps=max_steps) for s in seeds]
+    of ``camera`` at ``frame_size`` (the dataset's camera) drawn under the visual ``shift``
+    (:mod:`gazedrive.sim.shifts`; default none); one dict per seed. ``ray`` (auto, an
+    address or local) drives the groups on a Ray cluster instead of ``workers`` processes."""
+    specs = [DriveSpec(seed=int(s), max_steps=max_steps, shift=tuple(shift)) for s in seeds]
     return run_groups(
         specs, make_policy, camera, frame_size, workers, progress=progress, desc=desc, ray=ray
     )

@@ -19,6 +19,7 @@ from gazedrive.sim.base import Camera
 from gazedrive.sim.env import CarRacingSimulator
 from gazedrive.sim.hood_camera import HoodCamera, HoodRenderer
 from gazedrive.sim.hood_render import DEFAULT_RASTER
+from gazedrive.sim.shifts import Shift
 from gazedrive.sim.top_camera import TopDownCamera
 
 
@@ -42,10 +43,16 @@ def camera_for(info: DatasetInfo) -> Camera:
 class CameraView:
     """Turns a simulator's state into the frame ``camera`` sees (``raster``: the hood
     renderer's rasteriser, :data:`gazedrive.sim.hood_render.RASTERS`; both draw the same
-    frames)."""
+    frames). ``shift`` names the visual shifts of :mod:`gazedrive.sim.shifts` the frames
+    are drawn under (default none): its world shifts act through :meth:`simulator`'s
+    simulator, its pixel shifts in :meth:`frame`."""
 
     def __init__(
-        self, camera: str = "top", frame_size: int = 96, raster: str = DEFAULT_RASTER
+        self,
+        camera: str = "top",
+        frame_size: int = 96,
+        raster: str = DEFAULT_RASTER,
+        shift: tuple[str, ...] = (),
     ) -> None:
         if camera not in constants.CAMERAS:
             raise ValueError(
@@ -62,20 +69,25 @@ class CameraView:
                 f"got {frame_size}"
             )
         self.camera, self.frame_size = camera, frame_size
+        self.shift = Shift(shift) if shift else None
+        self._scene_rows = frame_size - make_camera(camera, frame_size).hud_rows
         self._hood = (
             HoodRenderer(make_camera(camera, frame_size), raster=raster)
             if camera == "hood"
             else None
         )
 
-    def simulator(self, max_steps: int) -> CarRacingSimulator:
+    def simulator(self, max_steps: int, top_frames: bool | None = None) -> CarRacingSimulator:
         """A simulator for this camera: one that draws no top-down frame when the camera
-        draws its own view (about twice the steps per second for the hood camera)."""
-        return CarRacingSimulator(max_steps=max_steps, top_frames=self._hood is None)
+        draws its own view (about twice the steps per second for the hood camera; or as
+        ``top_frames`` says), and draws its world under this view's shift."""
+        top = self._hood is None if top_frames is None else top_frames
+        return CarRacingSimulator(max_steps=max_steps, top_frames=top, shift=self.shift)
 
     def frame(self, sim: CarRacingSimulator, rendered: np.ndarray | None) -> np.ndarray:
         """``rendered`` is the env's own top-down frame of this step (reset or step result;
         None from a :meth:`simulator` of a camera that draws its own view)."""
-        if self._hood is None:
-            return rendered
-        return self._hood.render(sim.env.unwrapped)
+        frame = rendered if self._hood is None else self._hood.render(sim.env.unwrapped)
+        if self.shift is None or not self.shift.pixel:
+            return frame
+        return self.shift.frame(frame, sim.seed, sim.steps, self._scene_rows)

@@ -23,6 +23,7 @@ from gazedrive.sim.env import FPS, ROAD_HALF_WIDTH
 from gazedrive.sim.gym_env import CarRacingCameraEnv, camera_env
 from gazedrive.sim.oracle import OracleParams, PurePursuitOracle
 from gazedrive.sim.recorder import EpisodeRecorder
+from gazedrive.sim.shifts import shift_names
 
 # (camera=, frame_size=, max_steps=) → a Gymnasium env whose ``unwrapped`` is a
 # CarRacingCameraEnv; picklable (it travels to the workers). Default: the bare camera env.
@@ -41,8 +42,10 @@ class DriveSpec:
     record_to: str | None = None  # dataset root to write the drive into as an episode
     episode_index: int = -1
     meta: dict[str, Any] = field(default_factory=dict)  # extra episode metadata
+    shift: tuple[str, ...] = ()  # visual shifts the frames are drawn under (sim.shifts)
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "shift", shift_names(self.shift, "DriveSpec.shift"))
         if not 0.0 <= self.beta <= 1.0:
             raise ValueError(f"beta must be in [0, 1], got {self.beta}")
         if self.max_steps <= 0:
@@ -141,6 +144,8 @@ class Drive:
             camera=camera, frame_size=frame_size, max_steps=spec.max_steps
         )
         self.base: CarRacingCameraEnv = self.env.unwrapped
+        if spec.shift:
+            self.base.set_shift(spec.shift)
         self.stack = FrameHistory(*history) if history[0] > 1 else None
         self._see(*self.env.reset(seed=spec.seed))
         self.track = self.base.track

@@ -14,6 +14,7 @@ from gymnasium.envs.box2d.car_racing import CarRacing
 from gymnasium.wrappers import OrderEnforcing, TimeLimit
 
 from gazedrive.sim.base import CarState, StepResult
+from gazedrive.sim.shifts import Shift
 from gazedrive.sim.top_camera import TopDownCamera, zoom_at
 
 ENV_ID = "CarRacing-v3"
@@ -81,17 +82,25 @@ class CarRacingSimulator:
 
     ``top_frames=False`` skips drawing the env's own top-down frame (``reset`` and ``step``
     give None for it): for cameras that draw their own view, such as the hood camera.
+    ``shift``'s world shifts (:mod:`gazedrive.sim.shifts`) redraw the world from each reset
+    on; the physics is untouched.
     """
 
     fps = FPS
 
     def __init__(
-        self, max_steps: int = DEFAULT_MAX_STEPS, skip_zoom: bool = True, top_frames: bool = True
+        self,
+        max_steps: int = DEFAULT_MAX_STEPS,
+        skip_zoom: bool = True,
+        top_frames: bool = True,
+        shift: Shift | None = None,
     ) -> None:
         self.env = make_env(max_steps) if top_frames else make_world_only_env(max_steps)
         self.top_frames = top_frames
         self.skip_zoom = skip_zoom
         self.camera = TopDownCamera(96, 96)
+        self.shift = shift
+        self.seed = 0
         self._steps = 0
 
     @property
@@ -100,9 +109,13 @@ class CarRacingSimulator:
 
     def reset(self, seed: int) -> np.ndarray:
         frame, _ = self.env.reset(seed=int(seed))
-        self._steps = 0
+        self._steps, self.seed = 0, int(seed)
+        shifted = bool(self.shift and self.shift.world)
+        if shifted:  # after the track is built, before the first frame is drawn
+            self.shift.prepare(self._u, self.seed)
         if self.skip_zoom:
             self._u.t = 1.0
+        if self.skip_zoom or shifted:
             frame = self._u._render("state_pixels")
         return frame
 
@@ -110,6 +123,8 @@ class CarRacingSimulator:
         action = np.asarray(action, dtype=np.float32)
         if action.shape != (3,) or not np.all(np.isfinite(action)):
             raise ValueError(f"action must be 3 finite numbers (steer, gas, brake), got {action}")
+        if self.shift:
+            self.shift.before_step(self._u, self._steps + 1)  # the world this step is drawn in
         frame, reward, terminated, truncated, info = self.env.step(action)
         self._steps += 1
         return StepResult(
@@ -128,6 +143,11 @@ class CarRacingSimulator:
 
     def track(self) -> np.ndarray:
         return np.asarray(self._u.track, dtype=np.float64)
+
+    @property
+    def steps(self) -> int:
+        """Steps since the last reset."""
+        return self._steps
 
     @property
     def sim_time(self) -> float:

@@ -33,6 +33,7 @@ from gazedrive.sim.base import Camera, CarState
 from gazedrive.sim.cameras import CameraView, make_camera
 from gazedrive.sim.env import FPS
 from gazedrive.sim.hood_render import DEFAULT_RASTER
+from gazedrive.sim.shifts import Shift
 
 # Far above anything the car reaches (the oracle's laps peak below 100 units/s); a finite
 # bound keeps the space well defined for normalising wrappers and the checker quiet.
@@ -54,13 +55,15 @@ class CarRacingCameraEnv(gym.Env[dict, np.ndarray]):
         render_mode: str | None = None,
         max_steps: int | None = None,
         raster: str = DEFAULT_RASTER,
+        shift: tuple[str, ...] = (),
     ) -> None:
         if max_steps is not None and max_steps <= 0:
             raise ValueError(f"max_steps must be a positive number of steps, got {max_steps}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        # Checks camera and frame_size; ``raster``: the hood renderer's (the same frames).
-        self.view = CameraView(camera, frame_size, raster)
+        # Checks camera and frame_size; ``raster``: the hood renderer's (the same frames);
+        # ``shift``: the visual shifts of gazedrive.sim.shifts the frames are drawn under.
+        self.view = CameraView(camera, frame_size, raster, tuple(shift))
         self.camera: Camera = make_camera(camera, frame_size)
         self.render_mode = render_mode
         self._hud_rows = self.camera.hud_rows
@@ -104,6 +107,19 @@ class CarRacingCameraEnv(gym.Env[dict, np.ndarray]):
             self._frame = self.view.frame(self._sim, result.frame)
         info = self._info(lap_finished=result.lap_finished)
         return self._observation(), result.reward, result.terminated, result.truncated, info
+
+    def set_shift(self, shift: tuple[str, ...]) -> None:
+        """Draw every frame under the named visual shifts (:mod:`gazedrive.sim.shifts`);
+        before the first reset only (a world shift changes the env's colours for good)."""
+        if self._frame is not None:
+            raise RuntimeError("set_shift() must come before the first reset()")
+        self.view.shift = Shift(shift) if shift else None
+        self._sim.shift = self.view.shift
+
+    @property
+    def shift(self) -> tuple[str, ...]:
+        """The visual shifts the frames are drawn under (() for none)."""
+        return () if self.view.shift is None else self.view.shift.names
 
     @property
     def track(self) -> np.ndarray:
@@ -166,6 +182,7 @@ class CarRacingCameraEnv(gym.Env[dict, np.ndarray]):
             "lap_finished": bool(lap_finished),
             "tiles_visited": self._sim.tiles_visited(),
             "track_tiles": len(self._track),
+            **({"shift": self.shift} if self.view.shift is not None else {}),
         }
 
 

@@ -194,6 +194,7 @@ class HoodRenderer:
         self._background_arrays: dict[tuple[int, int, int], np.ndarray] = {}
         self._world_key: tuple | None = None
         self._world_ref: list | None = None
+        self._entries: list = []  # the loaded road_poly's entries, to spot the ones replaced
         self._quads = np.zeros((0, 4, 2))
         self._inks: list[int] = []  # the core's ink of each polygon's colour
         self._raw_colors = np.zeros((0, 3))
@@ -233,7 +234,10 @@ class HoodRenderer:
             hull = env.car.hull
             xy = car_xy if car_xy is not None else (hull.position[0], hull.position[1])
             h = heading if heading is not None else hull.angle
-            return self.render_world(env.road_poly, env.bg_color, env.grass_color, xy, h)
+            # A recoloured sky (gazedrive.sim.shifts' colors) rides on the env, as CarRacing's
+            # own colours do; absent, the sky is SKY_TOP .. SKY_HORIZON.
+            sky = getattr(env, "sky_colors", None)
+            return self.render_world(env.road_poly, env.bg_color, env.grass_color, xy, h, sky)
         if bg_color is None or grass_color is None or car_xy is None or heading is None:
             raise ValueError(
                 "render(road_poly, bg_color, grass_color, car_xy, heading) needs all five "
@@ -242,14 +246,23 @@ class HoodRenderer:
         return self.render_world(source, bg_color, grass_color, car_xy, heading)
 
     def render_world(
-        self, road_poly: list, bg_color: Any, grass_color: Any, car_xy: Any, heading: float
+        self,
+        road_poly: list,
+        bg_color: Any,
+        grass_color: Any,
+        car_xy: Any,
+        heading: float,
+        sky: tuple[Any, Any] | None = None,
     ) -> np.ndarray:
-        """Draw the world ``road_poly`` (list of (4 world points, colour)) seen from the pose."""
+        """Draw the world ``road_poly`` (list of (4 world points, colour)) seen from the pose;
+        ``sky``: (top, horizon) colours of the sky's gradient (default SKY_TOP, SKY_HORIZON)."""
         cam = self.camera
         self._load_world(road_poly, grass_color)
+        bg = _color(bg_color)
+        key = bg if sky is None else (bg, _color(sky[0]), _color(sky[1]))
         if self.raster == "numba":
-            return self._draw_compiled(_color(bg_color), car_xy, float(heading))
-        self._image.paste(self._background(_color(bg_color)))
+            return self._draw_compiled(key, car_xy, float(heading))
+        self._image.paste(self._background(key))
         if len(self._quads):
             self._draw_polygons(cam.to_camera(self._quads, car_xy, float(heading)))
         return self._downsample()
@@ -260,7 +273,7 @@ class HoodRenderer:
             return self._canvas.view(np.uint8).reshape(*self._canvas.shape, 4)[..., :3].copy()
         return np.array(self._image)
 
-    def _draw_compiled(self, bg: tuple[int, int, int], car_xy: Any, heading: float) -> np.ndarray:
+    def _draw_compiled(self, bg: tuple, car_xy: Any, heading: float) -> np.ndarray:
         from gazedrive.sim.hood_raster import draw_frame  # numba compiles on first use
 
         cam = self.camera
@@ -319,6 +332,8 @@ class HoodRenderer:
     # ----- internals --------------------------------------------------------------------
     def _load_world(self, road_poly: list, grass_color: Any) -> None:
         key = (len(road_poly), _color(grass_color))
+        if road_poly is not self._world_ref and key == self._world_key:
+            self._move_static(road_poly)  # a moved quad or two: no full reload
         if road_poly is not self._world_ref or key != self._world_key:
             quads = [_GRASS]
             if len(road_poly):
@@ -335,6 +350,7 @@ class HoodRenderer:
             self._colors[: len(_GRASS)] = _rgbx(_color(grass_color))
             self._raw_colors = np.full((len(road_poly), 3), np.nan)
             self._world_ref, self._world_key = road_poly, key
+            self._entries = list(road_poly)
             self._shared = _shared_colours(road_poly)
             self._shared_seen = None
         if self._shared is not None and self._shared_seen is not None:
@@ -359,6 +375,28 @@ class HoodRenderer:
             if self._shared is not None:
                 self._shared_seen = self._shared[0].copy()
 
+    def _move_static(self, road_poly: list) -> None:
+        """Take a new ``road_poly`` list that differs from the loaded one only in entries of
+        constant (tuple) colour — the quads :mod:`gazedrive.sim.shifts` moves each step — by
+        updating those entries alone; anything else is left to the full reload."""
+        old = self._entries
+        changed = [i for i, (a, b) in enumerate(zip(road_poly, old, strict=True)) if a is not b]
+        if len(changed) > len(road_poly) // 4 or any(
+            not isinstance(road_poly[i][1], tuple) or not isinstance(old[i][1], tuple)
+            for i in changed
+        ):
+            return
+        verts = np.asarray([np.asarray(road_poly[i][0], np.float64) for i in changed])
+        if len(changed) and verts.shape[1:] != (4, 2):
+            return
+        base = len(_GRASS)
+        for j, i in enumerate(changed):
+            self._quads[base + i] = verts[j]
+            self._repaint(base + i, np.asarray(road_poly[i][1], np.float64))
+            self._raw_colors[i] = np.asarray(road_poly[i][1], np.float64)
+        self._world_ref = road_poly
+        self._entries = list(road_poly)
+
     def _repaint(self, polygon: int, value: np.ndarray) -> None:
         rgb = _color(value)
         self._inks[polygon] = self._ink(rgb)
@@ -367,21 +405,25 @@ class HoodRenderer:
     def _ink(self, rgb: tuple[int, int, int]) -> int:
         return self._core.draw_ink(rgb)
 
-    def _background(self, bg: tuple[int, int, int]) -> Image.Image:
-        image_bg = self._backgrounds.get(bg)
+    def _background(self, key: tuple) -> Image.Image:
+        """The sky and ground fill for ``key``: the ground colour, or (ground, sky top, sky
+        horizon) for a recoloured sky."""
+        image_bg = self._backgrounds.get(key)
         if image_bg is not None:
             return image_bg
+        bg, top, low = (key, SKY_TOP, SKY_HORIZON) if isinstance(key[0], int) else key
+        top, low = np.asarray(top, dtype=np.float64), np.asarray(low, dtype=np.float64)
         cam, s = self.camera, self.supersample
         rows = (np.arange(cam.height * s) + 0.5) / s  # row centres in frame pixels
         horizon = cam.horizon_row
         lift = np.clip(1.0 - rows / max(horizon, 1e-9), 0.0, 1.0)[:, None]  # 1 at top
-        sky = SKY_HORIZON + (SKY_TOP - SKY_HORIZON) * lift
+        sky = low + (top - low) * lift
         column = np.where((rows > horizon)[:, None], np.asarray(bg, dtype=np.float64), sky)
         image = np.broadcast_to(column[:, None], (cam.height * s, cam.width * s, 3))
         image_bg = Image.fromarray(np.ascontiguousarray(image.astype(np.uint8)))
         if len(self._backgrounds) > 16:  # domain-randomised colours: keep the cache small
             self._backgrounds.clear()
-        self._backgrounds[bg] = image_bg
+        self._backgrounds[key] = image_bg
         return image_bg
 
     def _draw_polygons(self, cam_xyz: np.ndarray) -> None:

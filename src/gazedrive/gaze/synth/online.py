@@ -35,10 +35,12 @@ def make_env(
     synthetic_gaze: bool = False,
     gaze_config: SynthGazeConfig | dict[str, Any] | None = None,
     max_steps: int | None = None,
+    shift: tuple[str, ...] = (),
 ) -> gym.Env:
     """The registered envs' entry point: the camera env, with synthetic gaze if asked
-    (``max_steps`` truncates the unwrapped env, for users that drive it without TimeLimit)."""
-    env = CarRacingCameraEnv(camera, frame_size, render_mode, max_steps)
+    (``max_steps`` truncates the unwrapped env, for users that drive it without TimeLimit;
+    ``shift``: visual shifts of :mod:`gazedrive.sim.shifts` the frames are drawn under)."""
+    env = CarRacingCameraEnv(camera, frame_size, render_mode, max_steps, shift=tuple(shift))
     return SyntheticGazeInfo(env, gaze_config) if synthetic_gaze else env
 
 
