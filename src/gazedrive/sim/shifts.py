@@ -46,12 +46,12 @@ ALL = "all"
 # Each shift's generator: np.random.default_rng([track seed, salt(, step)]).
 _SALT = {name: 7_000 + i for i, name in enumerate(SHIFTS)}
 
-FAKE_LANE_GAP = 4.0  # world units of grass between the kerb's outer edge and the fake lane
+FAKE_LANE_GAP = 2.5  # world units of grass between the kerb's outer edge and the fake lane
 KERB_OUTER = TRACK_WIDTH + BORDER  # farthest road or kerb pixel from the centre line
 CLEARANCE = KERB_OUTER + 1.0  # what a shift's quad keeps from the centre line, at least
 NOISE_SIGMA = 12.0  # of 255
 BLUR_SIGMA_96 = 1.2  # pixels at a 96-px frame; scaled with the frame's width
-PATCHES_PER_TILE = 1 / 6
+PATCHES_PER_TILE = 1 / 5
 MOTION_PERIOD_STEPS = (75, 200)  # a moving patch's back-and-forth, steps (50 per second)
 
 
@@ -100,22 +100,36 @@ def _centre_distance(points: np.ndarray, track_xy: np.ndarray) -> np.ndarray:
     return out
 
 
-def _clear_of_road(quads: np.ndarray, track_xy: np.ndarray) -> np.ndarray:
-    """Which quads (K, 4, 2) lie wholly off the road and its kerbs, with a metre to spare.
+def _point_edge_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance of each point (N, 2) to each segment a→b (E, 2): shape (E, N)."""
+    ab = b - a
+    ap = points[None, :, :] - a[:, None, :]
+    t = np.clip(
+        np.einsum("enj,ej->en", ap, ab) / np.maximum((ab * ab).sum(1), 1e-12)[:, None], 0, 1
+    )
+    d = ap - t[..., None] * ab[:, None, :]
+    return np.sqrt(np.einsum("enj,enj->en", d, d))
 
-    Each quad is sampled on a 5 × 5 grid of bilinear points; every point of the quad lies
-    within half the widest grid cell's diagonal of a sample, so a quad whose samples all keep
-    CLEARANCE plus that much from the centre line keeps CLEARANCE everywhere."""
+
+def _clear_of_road(quads: np.ndarray, track_xy: np.ndarray) -> np.ndarray:
+    """Which convex quads (K, 4, 2) keep CLEARANCE from the centre line everywhere, so lie
+    off the road and its kerbs with a unit to spare.
+
+    Two disjoint convex shapes are nearest at a vertex of one and an edge of the other, so
+    the quad–polyline distance is the least of its vertices' distances to the centre line's
+    segments and the centre points' distances to its edges; a centre point inside the quad
+    is distance 0. (A centre segment, 3.5 units, is shorter than CLEARANCE, so one crossing
+    the quad has an end within CLEARANCE of an edge.)"""
     if not len(quads):
         return np.zeros(0, bool)
-    u = np.linspace(0.0, 1.0, 5)
-    uu, vv = (g.ravel()[None, :, None] for g in np.meshgrid(u, u, indexing="ij"))
-    p0, p1, p2, p3 = (quads[:, k, None, :] for k in range(4))
-    grid = (1 - vv) * ((1 - uu) * p0 + uu * p1) + vv * ((1 - uu) * p3 + uu * p2)  # (K, 25, 2)
-    edges = np.linalg.norm(np.roll(quads, -1, axis=1) - quads, axis=-1)  # (K, 4)
-    slack = 0.5 * np.hypot(edges[:, [0, 2]].max(1), edges[:, [1, 3]].max(1)) / 4
-    near = _centre_distance(grid.reshape(-1, 2), track_xy).reshape(len(quads), -1).min(1)
-    return near > CLEARANCE + slack
+    vertex = _centre_distance(quads.reshape(-1, 2), track_xy).reshape(len(quads), 4).min(1)
+    a, b = quads, np.roll(quads, -1, axis=1)
+    edge = _point_edge_distance(track_xy, a.reshape(-1, 2), b.reshape(-1, 2))
+    edge = edge.reshape(len(quads), 4, -1).min((1, 2))
+    ab, ap = b - a, track_xy[None, None] - a[:, :, None]  # (K, 4, 2), (K, 4, N, 2)
+    cross = ab[:, :, None, 0] * ap[..., 1] - ab[:, :, None, 1] * ap[..., 0]
+    inside = ((cross >= 0).all(1) | (cross <= 0).all(1)).any(1)
+    return (np.minimum(vertex, edge) > CLEARANCE) & ~inside
 
 
 def _recolour(env: Any, rng: np.random.Generator) -> None:
@@ -164,7 +178,7 @@ def _bright(rng: np.random.Generator) -> tuple[float, float, float]:
 
 class _Patches:
     """Quads on the grass near the road, still or sliding along it: each anchored beside a
-    random tile, 4–10 units wide, 1–12 units beyond the kerb's clearance."""
+    random tile, 5–12 units wide, 0.5–8 units beyond the kerb's clearance."""
 
     def __init__(self, env: Any, rng: np.random.Generator, moving: bool) -> None:
         track = np.asarray(env.track, np.float64)
@@ -172,8 +186,8 @@ class _Patches:
         n = max(1, round(len(track) * PATCHES_PER_TILE))
         tile = rng.integers(len(track), size=n)
         side = rng.choice([-1.0, 1.0], size=n)
-        size = rng.uniform(4.0, 10.0, size=n)
-        gap = rng.uniform(1.0, 12.0, size=n)
+        size = rng.uniform(5.0, 12.0, size=n)
+        gap = rng.uniform(0.5, 8.0, size=n)
         spin = rng.uniform(0.0, math.pi / 2, size=n)
         normal = np.stack([np.cos(beta[tile]), np.sin(beta[tile])], -1)
         along = np.stack([-normal[:, 1], normal[:, 0]], -1)
@@ -189,7 +203,7 @@ class _Patches:
         self.period = rng.uniform(*MOTION_PERIOD_STEPS, size=n)
         self.phase = rng.uniform(0.0, 2 * math.pi, size=n)
         # A moving patch is kept only if every place along its path is clear of the road.
-        reach_path = np.linspace(-1.0, 1.0, 9) if moving else np.zeros(1)
+        reach_path = np.linspace(-1.0, 1.0, 33) if moving else np.zeros(1)  # ≤ 0.5 apart
         clear = np.ones(n, bool)
         for r in reach_path:
             clear &= _clear_of_road(self._at(r * self.amplitude), xy)
