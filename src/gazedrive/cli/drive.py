@@ -38,6 +38,8 @@ watches a trained driver (Model1/2/3 run folder) drive a held-out track (default
 the speed it is given, for a driver given the speed), every second step at 25 fps: real
 time (--video-every N: every N-th step at 50/N fps). The suffix picks the format: .mp4 is H.264 (imageio-ffmpeg's bundled ffmpeg), .gif an
 animated GIF (also written, beside the asked-for name, when no ffmpeg is found).
+--shift NAME ... drives it under visual shifts (colors, fake-lane, patches, moving-patches,
+blur, noise; README "Evaluation"), which the video shows.
 """
 
 
@@ -89,6 +91,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="--human: recorded frame width = height (default 96; hood camera only, 16..1024)",
     )
     p.add_argument(
+        "--shift",
+        nargs="+",
+        metavar="NAME",
+        help="--model: the driver sees its frames under these visual shifts, composed: "
+        "colors, fake-lane, patches, moving-patches, blur, noise (all: every one); the "
+        "physics is untouched, the video shows what the driver saw",
+    )
+    p.add_argument(
         "--backend",
         choices=("auto", "torch", "onnx", "int8", "onnx_int8"),
         help="--model: inference backend (default auto: the fastest on this CPU within "
@@ -126,6 +136,10 @@ def run(args: argparse.Namespace) -> int:
         raise GazedriveError("--out is for --human (a dataset); --model writes only --video FILE")
     if args.tobii or args.tobii_serial:
         raise GazedriveError("--tobii is for --human (a person's gaze while driving)")
+    if args.shift:
+        from gazedrive.sim.shifts import shift_names
+
+        args.shift = shift_names(args.shift)  # an unknown name fails before the drive
     if args.video:
         from gazedrive.data.video import video_format
 
@@ -161,11 +175,13 @@ def run_model(args: argparse.Namespace) -> int:
         every=args.video_every or 2,
         camera=args.camera,
         policy=policy,
+        shift=tuple(args.shift or ()),
     )
     print(
         f"track {seed}: reward {r.reward:.1f}, lap {r.lap_fraction:.0%} "
         f"({'finished' if r.lap_finished else 'not finished'}), off road {r.off_road_fraction:.0%}, "
         f"{r.steps} steps, backend {backend}"
+        + (f"; shift {'+'.join(args.shift)}" if args.shift else "")
         + (f"; video {args.video}" if args.video else "")
         + (f"; speed given to the driver: mean {speed:.1f} units/s" if speed else "")
     )
@@ -183,6 +199,7 @@ def run_human(args: argparse.Namespace) -> int:
         ("--video", args.video),
         ("--video-every", args.video_every),
         ("--backend", args.backend),
+        ("--shift", args.shift),
     ):
         if given is not None:
             raise GazedriveError(f"{flag} is for --model; --human records a dataset into --out")

@@ -20,6 +20,7 @@ def register(sub: argparse._SubParsersAction) -> None:
   gazedrive view runs/repro/data --episode 4                # -> runs/repro/data/view/ep_000004.html
   gazedrive view runs/repro/data --episode 4 --out ep4.html
   gazedrive view runs/repro/data --episode 4 --video ep4.mp4   # the same as a video
+  gazedrive view runs/repro/data --episode 4 --shift fake-lane colors   # re-rendered, shifted
 """,
     )
     p.add_argument("dataset", help="folder written by `gazedrive collect`")
@@ -38,6 +39,16 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=1000,
         help="show at most this many frames, every k-th of a longer episode (default 1000; "
         "a video plays them at fps / k, in real time)",
+    )
+    p.add_argument(
+        "--shift",
+        nargs="+",
+        metavar="NAME",
+        help="re-render the episode's frames under these visual shifts, composed (colors, "
+        "fake-lane, patches, moving-patches, blur, noise; all: every one): the simulator "
+        "replays the recorded actions on the episode's track and draws each state under the "
+        "shift, checked against the recorded pose (an episode that does not replay is "
+        "refused); gaze, maps and actions are the recorded ones",
     )
     p.add_argument("--sync", metavar="HASH", help="sync folder for the gaze (default: automatic)")
     p.add_argument("--salmaps", metavar="HASH", help="salmaps folder (default: the newest)")
@@ -61,6 +72,7 @@ def run(args: argparse.Namespace) -> int:
             max_frames=args.max_frames,
             sync_hash=args.sync,
             salmaps_hash=args.salmaps,
+            shift=tuple(args.shift or ()),
         )
         size = video.path.stat().st_size / 1e6
         print(
@@ -76,6 +88,7 @@ def run(args: argparse.Namespace) -> int:
         max_frames=args.max_frames,
         sync_hash=args.sync,
         salmaps_hash=args.salmaps,
+        shift=tuple(args.shift or ()),
     )
     size = path.stat().st_size / 1e6
     print(f"wrote {path} ({size:.1f} MB); open it in a browser")

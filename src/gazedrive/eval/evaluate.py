@@ -8,7 +8,9 @@ five trained runs per seed) and writes ``eval/results.json`` and ``eval/samples.
 - saliency: NSS, CC, KLD, SIM, AUC-Judd of RoadSal and Net1 on test frames with gaze,
   beside the uniform, centre-prior and mean-training-map baselines; Net1's kept pixels;
 - closed loop: each driver on K held-out tracks (reward, lap fraction, time off road,
-  laps finished), the oracle as the reference row.
+  laps finished), the oracle as the reference row; with ``shift``, every driver again on the
+  same tracks under each visual shift (:mod:`gazedrive.sim.shifts`), and the drop from its
+  clean drives, paired by track and seed.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from gazedrive.models.pipeline import Pipeline
 from gazedrive.parallel import require_ray, workers_field
 from gazedrive.sim.drive import DriveSpec
 from gazedrive.sim.lockstep import Job, run_jobs
+from gazedrive.sim.shifts import SHIFTS, shift_variants, variant_name
 from gazedrive.train.policy import policy_for
 
 DRIVERS = {"Model1": "model1", "Model2": "model2", "Model3": "model3"}
@@ -87,6 +90,20 @@ class EvaluateConfig(StageConfig):
         default=4,
         metadata={"help": "held-out frames kept for the report's attention figure"},
     )
+    shift: tuple[str, ...] = field(
+        default=(),
+        metadata={
+            "help": "visual shifts to drive every driver under as well, each a variant "
+            f"beside clean driving: {', '.join(SHIFTS)}; a+b composes two into one variant, "
+            "all stands for each one on its own (gazedrive.sim.shifts; the physics is "
+            "untouched); results.json's closed_loop.shifts gives reward and laps under each "
+            "and the drop from clean, paired by track and seed",
+            "metavar": "NAME",
+        },
+    )
+
+    def __post_init__(self) -> None:
+        shift_variants(self.shift)  # an unknown name fails here, in one line
 
 
 def discover_runs(runs_root: Path) -> dict[int, dict[str, Path]]:
@@ -201,7 +218,16 @@ def closed_loop(
             if folder in r:
                 keys.append((name, seed))
                 jobs.append((_specs(tracks, steps), policy_for(r[folder], config.backend)))
+    # The same drivers on the same tracks under each shift, queued in the same pool.
+    variants = shift_variants(config.shift)
+    shifted: list[tuple[str, str, int]] = []
+    drivers = list(zip(keys[1:], jobs[1:], strict=True))  # not the oracle: it reads the state
+    for variant in variants:
+        for (name, seed), (specs, make_policy) in drivers:
+            shifted.append((variant_name(variant), name, seed))
+            jobs.append((_specs([s.seed for s in specs], steps, variant), make_policy))
     results = run_jobs(jobs, camera, frame_size, config.workers, ray=ray, desc="closed loop")
+    results, shifted_results = results[: len(keys)], results[len(keys) :]
     for (name, seed), drives in zip(keys, results, strict=True):
         if seed is None:
             out["drivers"][name] = {
@@ -216,11 +242,73 @@ def closed_loop(
         if name != "Oracle":
             keys_ci = ("reward", "lap_fraction", "off_road_fraction", "laps_finished")
             entry["ci"] = _ci_rows(entry["per_seed"], keys_ci)
+    if variants:
+        clean = dict(zip(keys, results, strict=True))
+        out["shifts"] = _shift_section(variants, shifted, shifted_results, clean)
     return out
 
 
-def _specs(seeds: list[int], steps: int) -> list[DriveSpec]:
-    return [DriveSpec(seed=int(s), max_steps=steps) for s in seeds]
+def _shift_section(
+    variants: list[tuple[str, ...]],
+    keys: list[tuple[str, str, int]],
+    results: list[list[dict]],
+    clean: dict[tuple[str, int | None], list[dict]],
+) -> dict:
+    """Per variant and driver: reward and laps under the shift per training seed, and the
+    drop from the same driver's clean drives on the same tracks (clean − shifted: positive
+    is worse under the shift), per track, per seed and over every (seed, track) pair (t
+    interval). The oracle is left out: it reads the state, so a shift cannot change it."""
+    section: dict = {
+        "variants": {variant_name(v): list(v) for v in variants},
+        "note": "drop = clean - shifted, paired by track and training seed; the oracle reads "
+        "the state and drives the same under any shift (tested), so it has no row",
+        "results": {},
+    }
+    for (variant, name, seed), drives in zip(keys, results, strict=True):
+        before = clean[(name, seed)]
+        by_track = [
+            {
+                "track": a["seed"],
+                "reward": a["reward"],
+                "clean_reward": b["reward"],
+                "reward_drop": b["reward"] - a["reward"],
+                "lap_finished": a["lap_finished"],
+                "clean_lap_finished": b["lap_finished"],
+                "laps_drop": float(b["lap_finished"]) - float(a["lap_finished"]),
+            }
+            for a, b in zip(drives, before, strict=True)
+        ]
+        mean, clean_mean = _mean(drives), _mean(before)
+        row = {
+            "seed": seed,
+            **mean,
+            "reward_drop": clean_mean["reward"] - mean["reward"],
+            "laps_drop": clean_mean["laps_finished"] - mean["laps_finished"],
+            "by_track": by_track,
+            "drives": drives,
+        }
+        drivers = section["results"].setdefault(variant, {"drivers": {}})["drivers"]
+        drivers.setdefault(name, {"per_seed": [], "tracks": len(drives)})["per_seed"].append(row)
+    for variant in section["results"].values():
+        for entry in variant["drivers"].values():
+            rows = entry["per_seed"]
+            keys_ci = ("reward", "laps_finished", "reward_drop", "laps_drop")
+            entry["ci"] = _ci_rows(rows, keys_ci)
+            pairs = [t for r in rows for t in r["by_track"]]
+            entry["paired_drop"] = {
+                "reward": paired_difference(
+                    [t["clean_reward"] for t in pairs], [t["reward"] for t in pairs]
+                ).as_dict(),
+                "laps_finished": paired_difference(
+                    [float(t["clean_lap_finished"]) for t in pairs],
+                    [float(t["lap_finished"]) for t in pairs],
+                ).as_dict(),
+            }
+    return section
+
+
+def _specs(seeds: list[int], steps: int, shift: tuple[str, ...] = ()) -> list[DriveSpec]:
+    return [DriveSpec(seed=int(s), max_steps=steps, shift=shift) for s in seeds]
 
 
 def _mean(drives: list[dict]) -> dict:

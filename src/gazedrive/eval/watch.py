@@ -105,13 +105,15 @@ def watch(
     every: int = 2,
     camera: str | None = None,
     policy: BackendPolicy | None = None,
+    shift: tuple[str, ...] = (),
 ) -> tuple[DriveResult, float | None]:
     """Drive track ``seed`` with the run's pipeline, seeing the camera it was trained on
     (or ``camera``); write it to ``video`` if given (MP4 or GIF by the suffix, every
     ``every``-th step at 50 / ``every`` fps: real time). Returns the drive's result and, for
     a driver given the speed, the mean speed it was given (the video shows it per frame).
     ``policy`` (from :func:`watch_policy`) says which inference backend acts; default torch
-    fp32."""
+    fp32. ``shift``: the visual shifts (:mod:`gazedrive.sim.shifts`) the driver sees its
+    frames under, and the video shows."""
     if video:
         video_format(video)  # a bad name fails before the drive, not after it
     policy = policy or watch_policy(run)
@@ -120,7 +122,7 @@ def watch(
     recording = RecordingPolicy(pipeline, every if video else 10**9, infer)
     camera = camera or pipeline.camera
     size = pipeline.frame_shape[0] if camera == "hood" else 96  # top-down is always 96×96
-    result = drive(recording, seed, max_steps, camera, size)
+    result = drive(recording, seed, max_steps, camera, size, shift=tuple(shift))
     if video:
         shown = zip(recording.frames, recording.maps, recording.speeds, strict=True)
         write_video(

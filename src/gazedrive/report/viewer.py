@@ -21,6 +21,7 @@ speed in a strip below, in real time; MP4 or GIF by the suffix (:mod:`gazedrive.
 from __future__ import annotations
 
 import base64
+import dataclasses
 import html
 import io
 import math
@@ -145,11 +146,18 @@ class _Shown:
 
 
 def _load_shown(
-    dataset: str | Path, episode: int | None, sync_hash: str | None, salmaps_hash: str | None
+    dataset: str | Path,
+    episode: int | None,
+    sync_hash: str | None,
+    salmaps_hash: str | None,
+    shift: tuple[str, ...] = (),
 ) -> _Shown:
     reader = DatasetReader(dataset)
     episode = _choose_episode(reader, episode)
     ep = reader.load_episode(episode)
+    shown_shift = None
+    if shift:
+        ep, shown_shift = _reshifted(reader, episode, ep, shift)
     length, (height, width) = len(ep.frames), ep.frames.shape[1:3]
     salmaps, maps = _salmaps(reader, episode, salmaps_hash, (height, width), length)
     named = bool(sync_hash)
@@ -157,6 +165,8 @@ def _load_shown(
         sync_hash = salmaps.config.get("sync_hash")  # the gaze the maps were made from
     synced = _sync_gaze(reader.root, episode, sync_hash, length, required=named)
     extra: dict[str, Any] = {}
+    if shown_shift:
+        extra["shift"] = f"{shown_shift}: frames re-rendered, the recorded actions replayed"
     gx = gy = None
     if synced is not None:
         gx, gy, used = synced
@@ -173,6 +183,22 @@ def _load_shown(
     return _Shown(reader, episode, ep, maps, gx, gy, sigma_frac, extra)
 
 
+def _reshifted(
+    reader: DatasetReader, episode: int, ep: Any, shift: tuple[str, ...]
+) -> tuple[Any, str]:
+    """The episode with its frames drawn again under ``shift``: the simulator replays the
+    recorded actions on the episode's track (:func:`gazedrive.sim.replay.replay_frames`);
+    and the shift's name."""
+    from gazedrive.sim.replay import replay_frames
+    from gazedrive.sim.shifts import shift_names, variant_name
+
+    names = shift_names(shift)
+    info = reader.dataset_info
+    where = f"{reader.root}: episode {episode}"
+    frames = replay_frames(info.camera, info.width, ep.meta["seed"], ep.table, names, where)
+    return dataclasses.replace(ep, frames=frames), variant_name(names)
+
+
 def build_viewer(
     dataset: str | Path,
     episode: int | None = None,
@@ -180,11 +206,13 @@ def build_viewer(
     max_frames: int = 1000,
     sync_hash: str | None = None,
     salmaps_hash: str | None = None,
+    shift: tuple[str, ...] = (),
 ) -> Path:
-    """Write the viewer page of one episode (the first by default) and return its path."""
+    """Write the viewer page of one episode (the first by default) and return its path;
+    with ``shift``, its frames re-rendered under those visual shifts (:func:`_reshifted`)."""
     if max_frames < 1:
         raise GazedriveError(f"--max-frames must be at least 1, got {max_frames}")
-    s = _load_shown(dataset, episode, sync_hash, salmaps_hash)
+    s = _load_shown(dataset, episode, sync_hash, salmaps_hash, shift)
     reader, episode, ep, maps, gx, gy = s.reader, s.index, s.ep, s.maps, s.gx, s.gy
     extra, sigma_frac = s.extra, s.sigma_frac
     length, (height, width) = len(ep.frames), ep.frames.shape[1:3]
@@ -237,16 +265,18 @@ def episode_video(
     max_frames: int = 1000,
     sync_hash: str | None = None,
     salmaps_hash: str | None = None,
+    shift: tuple[str, ...] = (),
 ) -> Video:
     """Write one episode (the first by default) as a video, MP4 or GIF by ``video``'s suffix
     (:mod:`gazedrive.data.video`): the recorded frame beside the same frame under its
     saliency map (red) and the synced gaze point (cyan ring, σ wide), a strip below with the
     time, the actions and the speed. Every k-th frame of an episode longer than
-    ``max_frames``, at the dataset's fps / k, so it plays in real time."""
+    ``max_frames``, at the dataset's fps / k, so it plays in real time. With ``shift``, the
+    frames are re-rendered under those visual shifts (:func:`_reshifted`)."""
     video_format(video)  # a bad name fails before the frames are read
     if max_frames < 1:
         raise GazedriveError(f"--max-frames must be at least 1, got {max_frames}")
-    s = _load_shown(dataset, episode, sync_hash, salmaps_hash)
+    s = _load_shown(dataset, episode, sync_hash, salmaps_hash, shift)
     length, width = len(s.ep.frames), s.ep.frames.shape[2]
     stride = math.ceil(length / max_frames)
     fps = float(s.reader.dataset_info.fps)
