@@ -208,7 +208,8 @@ def test_every_exposed_field_is_in_the_verbs_help_with_its_text(capsys, verb, cl
     for f in fields:
         help_text = field_help(f, options)
         assert help_text, f"{cls.__name__}.{f.name} has no help metadata"
-        flag = (options or {}).get(f.name, {}).get("flag")
+        # A flag named by the verb's options, else by the field's own metadata, else its name.
+        flag = (options or {}).get(f.name, {}).get("flag") or f.metadata.get("flag")
         if flag is None:
             kebab = f.name.replace("_", "-")
             flag = f"--no-{kebab}" if f.default is True else f"--{kebab}"

@@ -68,13 +68,15 @@ def drive(
     camera: str = "top",
     frame_size: int = 96,
     top_frames: bool | None = None,
+    shift: tuple[str, ...] = (),
 ) -> DriveResult:
-    """Drive track ``seed`` alone; the policy sees the frames of ``camera`` and the speed.
+    """Drive track ``seed`` alone; the policy sees the frames of ``camera`` and the speed,
+    drawn under the visual ``shift`` (:mod:`gazedrive.sim.shifts`; default none).
 
     ``top_frames=True`` makes the env draw its top-down frame even for the hood camera, as
     every drive did before 2026-12-16 (``benchmarks/closed_loop.py``'s old-loop baseline)."""
-    view = CameraView(camera, frame_size)
-    sim = CarRacingSimulator(max_steps) if top_frames else view.simulator(max_steps)
+    view = CameraView(camera, frame_size, shift=tuple(shift))
+    sim = view.simulator(max_steps, top_frames=True if top_frames else None)
     try:
         frame = view.frame(sim, sim.reset(seed))
         score = Score(sim.track()[:, 2:4])
@@ -106,14 +108,16 @@ def evaluate_closed_loop(
     ray: str | None = None,
     oracle_name: str = DEFAULT_ORACLE,
     oracle: dict | None = None,
+    shift: tuple[str, ...] = (),
 ) -> list[dict]:
     """Drive every seed with the policy that ``make_policy()`` builds in each worker (e.g.
     ``RunPolicy(run)``; None: the oracle), batched over groups of tracks, seeing the frames
-    of ``camera`` at ``frame_size`` (the dataset's camera); one dict per seed. ``ray``
-    (auto, an address or local) drives the groups on a Ray cluster instead of ``workers``
-    processes. ``oracle_name``/``oracle`` (params) pick the expert that drives the None row
+    of ``camera`` at ``frame_size`` (the dataset's camera) drawn under the visual ``shift``
+    (:mod:`gazedrive.sim.shifts`; default none); one dict per seed. ``ray`` (auto, an
+    address or local) drives the groups on a Ray cluster instead of ``workers`` processes.
+    ``oracle_name``/``oracle`` (params) pick the expert that drives the None row
     (:func:`gazedrive.sim.oracles.make_oracle`; the dataset's: ``dataset_oracle``)."""
-    specs = [DriveSpec(seed=int(s), max_steps=max_steps) for s in seeds]
+    specs = [DriveSpec(seed=int(s), max_steps=max_steps, shift=tuple(shift)) for s in seeds]
     return run_groups(
         specs,
         make_policy,

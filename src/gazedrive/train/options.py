@@ -92,7 +92,8 @@ class TrainOptions(StageConfig):
             "help": "--fusion gaze-reg: softmax temperature β of the activation map (50, "
             "GABRIL's default; smaller: a sharper map)",
             "tasks": ("driver",),
-            "positive": True,
+            "range": (0, 1e6),
+            "open": "low",
         },
     )
     gaze_keep_min: float = field(
@@ -219,7 +220,8 @@ class TrainOptions(StageConfig):
             "~/.cache/gazedrive) and each batch is read from it: the same batches bit "
             "for bit, with memory bounded by the model and a batch, not the dataset; the "
             "run's config.json records the choice under data_loading",
-            "positive": True,
+            "range": (0, 1e6),  # up to a petabyte of rows: beyond any machine's memory
+            "open": "low",
             "unset": 0,  # the default: decided at run time from the RAM available
             "metavar": "GB",
             "default_text": "half the RAM available at start",
