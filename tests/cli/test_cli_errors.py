@@ -141,16 +141,36 @@ BOUNDARY_CASES = [
 ]
 
 
-@pytest.mark.parametrize("argv, message", BOUNDARY_CASES)
-def test_numbers_out_of_range_are_refused_at_the_command_line(tmp_path, argv, message):
+def _fill(argv: list[str], tmp_path) -> list[str]:
     ds = tmp_path / "not-read"  # never opened: the option is refused first
-    result = _cli(*(a.replace("{ds}", str(ds)).replace("{tmp}", str(tmp_path)) for a in argv))
-    lines = result.stderr.strip().splitlines()
-    assert result.returncode == 2, result.stderr
-    assert lines[-1].startswith("gazedrive ") and message in lines[-1], result.stderr
+    return [a.replace("{ds}", str(ds)).replace("{tmp}", str(tmp_path)) for a in argv]
+
+
+def _assert_one_line_refusal(code: int, stderr: str, message: str, tmp_path) -> None:
+    lines = stderr.strip().splitlines()
+    assert code == 2, stderr
+    assert lines[-1].startswith("gazedrive ") and message in lines[-1], stderr
     # one error line; argparse's own refusals print the verb's usage above it
-    assert all(line.startswith(("usage:", " ")) for line in lines[:-1]), result.stderr
-    assert "Traceback" not in result.stderr and not any(tmp_path.iterdir())
+    assert all(line.startswith(("usage:", " ")) for line in lines[:-1]), stderr
+    assert "Traceback" not in stderr and not any(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("argv, message", BOUNDARY_CASES)
+def test_numbers_out_of_range_are_refused_at_the_command_line(tmp_path, capsys, argv, message):
+    # The CLI's own entry in this process (a fresh interpreter costs ~4 s of imports a case;
+    # the three cases below run as a user runs them, in a process of their own).
+    try:
+        code = main(_fill(argv, tmp_path))
+    except SystemExit as exc:  # argparse's refusals exit from the parser
+        code = exc.code
+    _assert_one_line_refusal(code, capsys.readouterr().err, message, tmp_path)
+
+
+@pytest.mark.parametrize("case", [0, 7, 24], ids=["bounds", "64-bit", "mode"])
+def test_a_refusal_in_a_fresh_process_is_one_line_and_exit_2(tmp_path, case):
+    argv, message = BOUNDARY_CASES[case]
+    result = _cli(*_fill(argv, tmp_path))
+    _assert_one_line_refusal(result.returncode, result.stderr, message, tmp_path)
 
 
 @pytest.mark.parametrize(
