@@ -43,6 +43,25 @@ class OracleParams:
             raise ValueError("OracleParams.min_speed must not exceed max_speed")
 
 
+def nearest_point(points: np.ndarray, last: int, position: np.ndarray) -> int:
+    """The centre-line point nearest ``position``, searched in a window around the ``last``
+    one, so a track that loops close to itself cannot make a follower jump ahead to another
+    part of the lap (both oracles follow a line this way)."""
+    window = (last + np.arange(-5, 30)) % len(points)
+    dist = np.linalg.norm(points[window] - position, axis=1)
+    return int(window[np.argmin(dist)])
+
+
+def walk_along(segment: np.ndarray, start: int, distance: float) -> int:
+    """The index ``distance`` along a closed line from ``start`` (``segment[j]``: the length
+    from point j to the next)."""
+    n, j, travelled = len(segment), start, 0.0
+    while travelled < distance:
+        travelled += segment[j]
+        j = (j + 1) % n
+    return j
+
+
 @dataclass(frozen=True)
 class OracleDecision:
     action: np.ndarray  # steer, gas, brake
@@ -78,20 +97,11 @@ class PurePursuitOracle:
         )
 
     def _nearest(self, position: np.ndarray) -> int:
-        # Search a window around the last index so a track that loops close to itself
-        # cannot make the oracle jump ahead to another part of the lap.
-        n = len(self.points)
-        window = (self._index + np.arange(-5, 30)) % n
-        dist = np.linalg.norm(self.points[window] - position, axis=1)
-        self._index = int(window[np.argmin(dist)])
+        self._index = nearest_point(self.points, self._index, position)
         return self._index
 
     def _walk(self, start: int, distance: float) -> int:
-        n, j, travelled = len(self.points), start, 0.0
-        while travelled < distance:
-            travelled += self.segment[j]
-            j = (j + 1) % n
-        return j
+        return walk_along(self.segment, start, distance)
 
     def target_speed(self, start: int) -> float:
         p, n = self.params, len(self.points)

@@ -61,7 +61,7 @@ import numpy as np
 
 from gazedrive.sim.base import CarState
 from gazedrive.sim.env import ROAD_HALF_WIDTH
-from gazedrive.sim.oracle import OracleDecision
+from gazedrive.sim.oracle import OracleDecision, nearest_point, walk_along
 
 WHEELBASE = 3.24  # CarRacing: front axle 1.60, rear axle 1.64 units from the hull's centre
 # Projected gradient descent on the bending energy: step and momentum (stable for CarRacing's
@@ -217,20 +217,11 @@ class RacingOracle:
         self._index = 0
 
     def _nearest(self, position: np.ndarray) -> int:
-        # A window around the last index: a track that loops close to itself cannot make
-        # the oracle jump to another part of the lap.
-        n = len(self.points)
-        window = (self._index + np.arange(-5, 30)) % n
-        dist = np.linalg.norm(self.points[window] - position, axis=1)
-        self._index = int(window[np.argmin(dist)])
+        self._index = nearest_point(self.points, self._index, position)
         return self._index
 
     def _walk(self, start: int, distance: float) -> int:
-        n, j, travelled = len(self.points), start, 0.0
-        while travelled < distance:
-            travelled += self.segment[j]
-            j = (j + 1) % n
-        return j
+        return walk_along(self.segment, start, distance)
 
     def act(self, car: CarState) -> OracleDecision:
         p = self.params
