@@ -156,6 +156,12 @@ def files_exist(folder: Path, pattern: str) -> Callable[[], bool]:
     return lambda: bool(list(folder.glob(pattern)))
 
 
+def assert_not_reached(point: Callable[[], bool]) -> None:
+    """A stop point the previous stop already passed would send SIGTERM to a verb still
+    importing, before its handler is installed (exit -15, no line): say so instead."""
+    assert not point(), "the previous stop passed this stop point; the points overlap"
+
+
 def workers_started(verb: Verb, count: int) -> Callable[[], bool]:
     """At least ``count`` processes under the verb (spawned simulator workers)."""
     return lambda: len(descendants(verb.proc.pid)) >= count
@@ -254,28 +260,42 @@ def reproduction(tmp_path_factory) -> Path:
     return out
 
 
+# A closed loop long enough to be stopped in: at the reproduction's own scale (5 drives of
+# at most 40 steps) it ends a fraction of a second after its workers start, and a SIGTERM
+# sent then finds the verb done and the interpreter exiting.
+EVALUATE = ("--workers", "2", "--tracks", "4", "--driving-tracks", "4", "--max-steps", "200")
+
+
+def drives_done(verb: Verb) -> Callable[[], bool]:
+    """The closed loop's bar shows some drives done and some not."""
+    bar = re.compile(r"closed loop:.*\| *(\d+)/(\d+) ")
+    return lambda: any(0 < int(k) < int(n) for k, n in bar.findall(verb.stderr))
+
+
 @pytest.mark.slow
 def test_sigterm_during_evaluate_closed_loop_then_a_rerun_gives_the_same_results(
     reproduction, verbs, tmp_path
 ):
-    run_dir = tmp_path / "repro"
-    shutil.copytree(reproduction, run_dir, symlinks=True)
-    shutil.rmtree(run_dir / "eval")
-    argv = ("evaluate", run_dir, "--workers", "2")
-    for stop in ("closed loop", "samples"):  # in the closed loop's drives; then at its end
+    run_dir, reference = tmp_path / "repro", tmp_path / "reference"
+    for folder in (run_dir, reference):
+        shutil.copytree(reproduction, folder, symlinks=True)
+        shutil.rmtree(folder / "eval")
+    verbs("evaluate", reference, *EVALUATE).finish()
+    argv = ("evaluate", run_dir, *EVALUATE)
+    for stop in ("closed loop", "drives"):  # as its workers start; then with drives done
         verb = verbs(*argv)
         if stop == "closed loop":
             verb.wait_for(lambda v=verb: "closed loop:" in v.stderr, "the closed loop")
             verb.wait_for(workers_started(verb, 2), "closed-loop workers")
         else:
-            verb.wait_for(lambda v=verb: v.stderr.count("closed loop:") > 3, "the closed loop")
+            verb.wait_for(drives_done(verb), "closed-loop drives done")
         verb.terminate()
         assert_whole(run_dir)
         assert not (run_dir / "eval" / "results.json").exists()
     verbs(*argv).finish()
     assert_whole(run_dir)
     ours = json.loads((run_dir / "eval" / "results.json").read_text())
-    assert same_results(ours, json.loads((reproduction / "eval" / "results.json").read_text()))
+    assert same_results(ours, json.loads((reference / "eval" / "results.json").read_text()))
 
 
 # --- dagger ----------------------------------------------------------------------------------
@@ -327,10 +347,13 @@ def test_dagger_stopped_in_each_round_ends_as_an_unstopped_one(reproduction, ver
     points = [
         files_exist(out / "rounds" / "round_00", "weights.safetensors"),  # round 0's curve
         files_exist(out / "data" / "data", "ep_1010*.parquet"),  # round 1's drives
-        files_exist(out / "rounds" / "round_01" / "checkpoint", "*.json"),  # its fine-tuning
-        files_exist(out / "rounds" / "round_01", "weights.safetensors"),  # its curve
+        # Its fine-tuning (after epoch 0: the untrained weights saved as the best so far);
+        # then its curve (fine-tuning done: epoch 1 is the last).
+        files_exist(out / "rounds" / "round_01" / "checkpoint", "epoch_0000.json"),
+        files_exist(out / "rounds" / "round_01" / "checkpoint", "epoch_0001.json"),
     ]
     for point in points:
+        assert_not_reached(point)
         verb = verbs("dagger", base, "--out", out, *DAGGER)
         verb.wait_for(point, "the next stop")
         verb.terminate()
@@ -362,11 +385,14 @@ def test_study_fusion_stopped_in_training_and_driving_ends_as_an_unstopped_one(
     out = tmp_path / "study"
     model1 = out / "seed_0" / "model1"
     points = [
-        files_exist(model1, "config.json"),  # Model1's training
-        files_exist(model1, "weights.safetensors"),  # its evaluation: offline, closed loop
+        # Model1's training after its epoch 0 (weights.safetensors there, not yet trained);
+        # then its evaluation (epoch 1 is the last): offline, closed loop.
+        files_exist(model1 / "checkpoint", "epoch_0000.json"),
+        files_exist(model1 / "checkpoint", "epoch_0001.json"),
         files_exist(out / "seed_0" / "floor_roadsal", "config.json"),  # the variant's training
     ]
     for point in points:
+        assert_not_reached(point)
         verb = verbs("study", "fusion", reproduction, "--out", out, *STUDY)
         verb.wait_for(point, "the next stop")
         verb.terminate()

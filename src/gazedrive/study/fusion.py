@@ -42,6 +42,7 @@ from gazedrive.models.attention import FUSIONS, TRAINING_ONLY_FUSIONS
 from gazedrive.parallel import workers_field
 from gazedrive.report.study_table import study_markdown
 from gazedrive.study.resume import check_study_folder, check_trained_run
+from gazedrive.train.checkpoint import last_complete_epoch
 from gazedrive.train.policy import policy_for
 
 BASELINE = "Model1"
@@ -209,9 +210,14 @@ def study_fusion(
     legacy = {"max_steps": earlier.get("max_steps")}
     for seed, variant in tqdm(jobs, desc="fusion study", unit="run", disable=not progress):
         run = out / f"seed_{seed}" / variant.folder
-        if (run / "weights.safetensors").is_file():
+        trained = last_complete_epoch(run)
+        if trained is not None and trained >= config.epochs:
             check_trained_run(run, settings)
         else:
+            # Not finished (weights.safetensors is there from epoch 0 on, the best so far):
+            # training resumes from its last checkpoint, and an evaluation kept beside it
+            # was of unfinished weights.
+            (run / EVAL_FILE).unlink(missing_ok=True)
             links = attention_links(root, seed, variant.options["input"])
             options = {**variant.options, **links, "speed_input": config.speed_input}
             train = resolve_config(
@@ -222,7 +228,7 @@ def study_fusion(
                 seed=seed,
                 **options,
             )
-            fit(train, run, overwrite=run.exists(), progress=False)
+            fit(train, run, resume=True, progress=False)
         row = _evaluated(run, reader, test, seeds, config, legacy)
         results[variant.name].append({"seed": seed, **row})
     summary = summarise_study(results, config, rows)

@@ -63,6 +63,12 @@ def has_checkpoint(run: Path) -> bool:
     return bool(_complete_epochs(run))
 
 
+def last_complete_epoch(run: Path) -> int | None:
+    """The newest epoch whose checkpoint is whole (0 = the untrained one), None if none: how
+    far a run got, which its weights.safetensors (written from epoch 0 on) does not tell."""
+    return max(_complete_epochs(run), default=None)
+
+
 def load_latest(run: Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]] | None:
     """(tensors, state) of the newest complete checkpoint, or None when there is none."""
     epochs = sorted(_complete_epochs(run))
