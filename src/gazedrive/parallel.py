@@ -85,6 +85,43 @@ def _pool(workers: int, initializer: Callable[[], None] | None) -> ProcessPoolEx
 # only print it and go on.
 
 
+# --- what must not be cut in two: handing jobs to new workers -------------------------------
+#
+# Starting a spawned worker writes its start-up data down a pipe from this process. An
+# interrupt raised half way (the CLI turns SIGTERM into an exception) leaves the new worker
+# reading a closed pipe, and it prints an EOFError traceback as it dies. So the CLI's SIGTERM
+# handler defers itself while jobs are being handed over (:func:`deferring_interrupts`) and
+# raises as soon as the hand-over is done.
+
+_DEFERRING = 0
+_DEFERRED: list[Callable[[], None]] = []
+
+
+@contextlib.contextmanager
+def deferring_interrupts() -> Iterator[None]:
+    """Run the block whole: an interrupt that :func:`interrupt_or_defer` receives meanwhile is
+    raised when it ends."""
+    global _DEFERRING
+    _DEFERRING += 1
+    try:
+        yield
+    finally:
+        _DEFERRING -= 1
+        if not _DEFERRING and _DEFERRED:
+            pending = _DEFERRED.pop()
+            _DEFERRED.clear()
+            pending()
+
+
+def interrupt_or_defer(interrupt: Callable[[], None]) -> None:
+    """Call ``interrupt`` (which raises) now, or, inside :func:`deferring_interrupts`, when
+    the block ends."""
+    if _DEFERRING:
+        _DEFERRED.append(interrupt)
+    else:
+        interrupt()
+
+
 def _on_sigterm(signum: int, frame: object) -> None:
     remove_pending_temporaries()
     os._exit(128 + signal.SIGTERM)
@@ -194,7 +231,9 @@ class Executor:
         finished = False
         try:
             try:
-                yield from pool.map(fn, jobs)
+                with deferring_interrupts():  # every job handed over (workers started)
+                    results = pool.map(fn, jobs)
+                yield from results
             except BrokenProcessPool as exc:
                 raise GazedriveError(WORKER_DIED.format(reason=exc or "no reason given")) from exc
             finished = True

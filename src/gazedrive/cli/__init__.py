@@ -22,6 +22,7 @@ from pathlib import Path
 from gazedrive import __version__
 from gazedrive.errors import GazedriveError
 from gazedrive.locks import FolderLock
+from gazedrive.parallel import interrupt_or_defer
 
 # `gazedrive --help` lists the verbs in pipeline order; any other verb module follows.
 VERB_ORDER = (
@@ -97,8 +98,14 @@ class Terminated(KeyboardInterrupt):
     half-written file, the folder's lock released) runs for it too."""
 
 
-def _raise_terminated(signum: int, frame: object) -> None:
+def _terminate() -> None:
     raise Terminated()
+
+
+def _raise_terminated(signum: int, frame: object) -> None:
+    # Not while a pool hands jobs to workers it is starting (gazedrive.parallel): then at
+    # the end of the hand-over.
+    interrupt_or_defer(_terminate)
 
 
 @contextlib.contextmanager

@@ -210,10 +210,10 @@ def study_fusion(
     legacy = {"max_steps": earlier.get("max_steps")}
     for seed, variant in tqdm(jobs, desc="fusion study", unit="run", disable=not progress):
         run = out / f"seed_{seed}" / variant.folder
-        trained = last_complete_epoch(run)
-        if trained is not None and trained >= config.epochs:
+        if (run / "config.json").is_file():  # started in an earlier sitting: as this study trains?
             check_trained_run(run, settings)
-        else:
+        trained = last_complete_epoch(run)
+        if trained is None or trained < config.epochs:
             # Not finished (weights.safetensors is there from epoch 0 on, the best so far):
             # training resumes from its last checkpoint, and an evaluation kept beside it
             # was of unfinished weights.
