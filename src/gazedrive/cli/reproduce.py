@@ -47,7 +47,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "reproduce",
         help="run the whole pipeline end to end with defaults (resumable)",
-        description="Reproduce the paper end to end on the embedded simulator.",
+        description="Reproduce the paper end to end on the embedded simulator, or run every "
+        "stage after collection on your own dataset (--data DS).",
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
