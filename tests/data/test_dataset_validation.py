@@ -180,6 +180,22 @@ def test_non_numeric_action_column_is_refused(ds):
     one_line_error(lambda: DatasetReader(ds).load_table(0), "'gas'", "expected numbers")
 
 
+@pytest.mark.parametrize(
+    ("bad", "said"),
+    [("bool", "is bool; expected float32"), ("negative", "row 5 is -1.0"), ("nan", "row 5 is nan")],
+)
+def test_a_bad_speed_column_is_refused(ds, bad, said):
+    # Found by the damage property test: a speed column of booleans read as 0/1 speeds.
+    speed = pq.read_table(data_file(ds)).column(constants.SPEED).to_numpy().copy()
+    if bad == "bool":
+        values = speed > 10
+    else:
+        speed[5] = -1.0 if bad == "negative" else np.nan
+        values = speed
+    rewrite_column(ds, constants.SPEED, values)
+    one_line_error(lambda: DatasetReader(ds).load_table(0), repr(constants.SPEED), said)
+
+
 @pytest.mark.parametrize("bad", ["nan", "decreasing", "inf"])
 def test_bad_timestamps_are_refused(ds, bad):
     t = np.arange(150) / 50.0

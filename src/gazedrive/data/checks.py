@@ -20,7 +20,8 @@ ACTION_TOLERANCE = 1e-3
 def check_table(path: Path, table: pa.Table) -> None:
     """Refuse (one line naming the file and column) what a data file must not hold: missing
     or non-numeric label/time columns, NaN or infinite values, actions outside their ranges
-    (beyond ACTION_TOLERANCE), decreasing timestamps."""
+    (beyond ACTION_TOLERANCE), decreasing timestamps, and a speed column (where there is one)
+    that is not floats, not finite or negative."""
     names = table.column_names
     missing = [c for c in (constants.TIMESTAMP, *constants.ACTION_COLUMNS) if c not in names]
     if missing:
@@ -57,6 +58,21 @@ def check_table(path: Path, table: pa.Table) -> None:
             raise GazedriveError(
                 f"{path}: column {name!r} row {row} is {values[row]:.6g}; expected a value in "
                 f"[{low:g}, {high:g}]"
+            )
+    if constants.SPEED in names:  # the drivers' speed input: the car's measured speed
+        column = table.column(constants.SPEED)
+        kind = column.type
+        if not pa.types.is_floating(kind):
+            raise GazedriveError(
+                f"{path}: column {constants.SPEED!r} is {kind}; expected float32 (world units/s)"
+            )
+        speed = column.to_numpy(zero_copy_only=False).astype(np.float64)
+        bad = ~(np.isfinite(speed) & (speed >= 0))
+        if bad.any():
+            row = int(np.argmax(bad))
+            raise GazedriveError(
+                f"{path}: column {constants.SPEED!r} row {row} is {speed[row]}; expected a "
+                "finite speed ≥ 0"
             )
 
 
