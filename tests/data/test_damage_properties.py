@@ -285,6 +285,7 @@ def test_damaged_dataset_is_refused_in_one_line_or_read_as_the_undamaged_one(
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(6 * 3600)  # 10,000 examples at ~0.2-0.5 s each: past the suite's 600 s
 @settings(QUICK, max_examples=EXAMPLES, derandomize=False)
 @given(data=st.data())
 def test_damaged_dataset_property_at_length(pristine, expected, data):
