@@ -53,6 +53,19 @@ def test_closed_loop_under_shifts_reports_the_paired_drop_beside_clean(repro):
         assert row["reward_drop"] == pytest.approx(np.mean(drops))
         assert entry["paired_drop"]["reward"]["n"] == 2
     assert "Oracle" not in section["results"]["colors"]["drivers"]
+    # The report's section shows these numbers, one row per shift and driver.
+    from gazedrive.report.document import Document
+    from gazedrive.report.result_sections import shift_section
+
+    doc = Document("test")
+    shift_section(doc, section)
+    text = doc.markdown(repro)
+    assert "| shift | driver | reward | reward drop | laps finished | laps drop |" in text
+    for variant in ("colors", "fake-lane+blur"):
+        ci = section["results"][variant]["drivers"]["Model1"]["ci"]
+        row = next(line for line in text.splitlines() if line.startswith(f"| {variant} |"))
+        assert f"{ci['reward']['mean']:.1f}" in row and f"{ci['reward_drop']['mean']:.1f}" in row
+    assert "fake-lane+blur: fake-lane + blur" in text
 
 
 @pytest.mark.slow

@@ -138,3 +138,32 @@ def closed_loop_section(doc: Document, results: dict, figures: Path) -> None:
             ),
             "Fraction of the lap's tiles visited, 95 % CI over seeds.",
         )
+    if setup.get("shifts"):
+        shift_section(doc, setup["shifts"])
+
+
+def shift_section(doc: Document, shifts: dict) -> None:
+    """The same drivers on the same tracks under each visual shift (`evaluate --shift`):
+    reward and laps under the shift, and the drop from clean, paired by track and seed."""
+    doc.heading("Under visual shift (evaluate --shift)")
+    rows = []
+    for variant, entry in shifts["results"].items():
+        for name, d in entry["drivers"].items():
+            ci = d["ci"]
+            rows.append(
+                [
+                    variant,
+                    name,
+                    ci_text(ci["reward"], 1),
+                    ci_text(ci["reward_drop"], 1),
+                    ci_text(ci["laps_finished"], 2),
+                    ci_text(ci["laps_drop"], 2),
+                ]
+            )
+    doc.table(["shift", "driver", "reward", "reward drop", "laps finished", "laps drop"], rows)
+    named = "; ".join(f"{k}: {' + '.join(v)}" for k, v in shifts["variants"].items())
+    doc.paragraph(
+        f"Shifts {named} (gazedrive.sim.shifts: drawn from the track seed, the physics "
+        f"untouched). {shifts['note'][0].upper()}{shifts['note'][1:]}. Intervals over training "
+        "seeds; per-track drops are in results.json."
+    )
