@@ -7,6 +7,7 @@ Needs Debian's ``xvfb`` and ``xdotool`` (``.ci/run`` installs them); skipped wit
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import select
@@ -14,6 +15,7 @@ import shutil
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -90,6 +92,20 @@ def window_of(env: dict, pid: int, drive: subprocess.Popen, timeout: float = 20.
     pytest.fail(f"the drive window did not appear: {out}")
 
 
+@contextlib.contextmanager
+def drive_window(env: dict, command: list[str]) -> Iterator[tuple[subprocess.Popen, str]]:
+    """Start ``drive --human`` with the pointer off its (centred) window until the script
+    looks; yield the process and its window; never leave it running."""
+    xdotool(env, "mousemove", "--sync", "0", "0")
+    drive = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    try:
+        yield drive, window_of(env, drive.pid, drive)
+    finally:
+        if drive.poll() is None:
+            drive.kill()
+            drive.wait()
+
+
 def test_a_person_drives_the_hood_camera_in_an_x_window(display, tmp_path):
     out = tmp_path / "me"
     src = str(Path(gazedrive.__file__).resolve().parents[1])
@@ -99,10 +115,7 @@ def test_a_person_drives_the_hood_camera_in_an_x_window(display, tmp_path):
     command = [sys.executable, "-m", "gazedrive.cli", "drive", "--human", "--camera", "hood"]
     command += ["--frame-size", str(SIZE), "--scale", str(SCALE), "--out", str(out)]
     command += ["--seed", str(SEED), "--max-steps", "1500"]  # 30 s: Esc ends it first
-    xdotool(env, "mousemove", "--sync", "0", "0")  # off the (centred) window until we look
-    drive = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-    try:
-        window = window_of(env, drive.pid, drive)
+    with drive_window(env, command) as (drive, window):
         time.sleep(1.0)  # the track is built and the first frame shown
         # No window manager: the keyboard goes to the window under the pointer.
         xdotool(env, "mousemove", "--sync", "--window", window, *map(str, LOOK))
@@ -120,10 +133,6 @@ def test_a_person_drives_the_hood_camera_in_an_x_window(display, tmp_path):
         time.sleep(0.3)
         xdotool(env, "key", "Escape")
         output = drive.communicate(timeout=20)[0].decode()
-    finally:
-        if drive.poll() is None:
-            drive.kill()
-            drive.wait()
     assert drive.returncode == 0, output
     assert "episode 0 written" in output
 
@@ -169,10 +178,7 @@ def drive_briefly(env: dict, out: Path, seed: int, look: tuple[int, int]) -> str
     """One short scripted drive into ``out`` (gas, a left turn, Esc), looking at ``look``."""
     command = [sys.executable, "-m", "gazedrive.cli", "drive", "--human", "--camera", "hood"]
     command += ["--frame-size", "96", "--scale", "4", "--out", str(out), "--seed", str(seed)]
-    xdotool(env, "mousemove", "--sync", "0", "0")
-    drive = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-    try:
-        window = window_of(env, drive.pid, drive)
+    with drive_window(env, command) as (drive, window):
         time.sleep(1.0)
         xdotool(env, "mousemove", "--sync", "--window", window, *map(str, look))
         xdotool(env, "keydown", "Up")
@@ -184,10 +190,6 @@ def drive_briefly(env: dict, out: Path, seed: int, look: tuple[int, int]) -> str
         xdotool(env, "keyup", "Up")
         xdotool(env, "key", "Escape")
         output = drive.communicate(timeout=20)[0].decode()
-    finally:
-        if drive.poll() is None:
-            drive.kill()
-            drive.wait()
     assert drive.returncode == 0, output
     return output
 

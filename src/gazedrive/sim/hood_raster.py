@@ -74,9 +74,15 @@ def _hline(image: np.ndarray, x0: int, y: int, x1: int, ink: np.uint32) -> None:
 
 @numba.njit(cache=True)
 def fill_polygon(
-    image: np.ndarray, xy: np.ndarray, count: int, ink: np.uint32, edge: np.ndarray,
-    e_dx: np.ndarray, table: np.ndarray, xx: np.ndarray,
-) -> None:  # fmt: skip
+    image: np.ndarray,
+    xy: np.ndarray,
+    count: int,
+    ink: np.uint32,
+    edge: np.ndarray,
+    e_dx: np.ndarray,
+    table: np.ndarray,
+    xx: np.ndarray,
+) -> None:
     """``ImagingDrawPolygon(fill=1)`` on an RGB image held as (H, W) uint32: ``xy``
     (count, 2) int64 vertices (already truncated as PIL truncates its float coordinates).
     ``edge`` (6, ≥ count) int64, ``e_dx`` (≥ count) float32, ``table`` (≥ count) int64 and
@@ -110,9 +116,19 @@ def fill_polygon(
         i += 1
     if xy[i, 0] != xy[0, 0] or xy[i, 1] != xy[0, 1]:
         _add_edge(
-            e_x0, e_y0, e_xmin, e_xmax, e_ymin, e_ymax, e_dx, n, xy[i, 0], xy[i, 1], xy[0, 0],
+            e_x0,
+            e_y0,
+            e_xmin,
+            e_xmax,
+            e_ymin,
+            e_ymax,
+            e_dx,
+            n,
+            xy[i, 0],
+            xy[i, 1],
+            xy[0, 0],
             xy[0, 1],
-        )  # fmt: skip
+        )
         n += 1
     if n <= 0:
         return
