@@ -47,7 +47,9 @@ def actions_of(make, seed: int, steps: int) -> tuple[np.ndarray, float]:
 def test_the_registry_gives_the_pursuit_oracle_unchanged():
     by_name, _ = actions_of(lambda t: make_oracle(t, "pursuit"), seed=3, steps=80)
     direct, _ = actions_of(PurePursuitOracle, seed=3, steps=80)
-    assert isinstance(make_oracle(np.zeros((5, 4)) + np.arange(5)[:, None]), PurePursuitOracle)
+    line = np.zeros((5, 4)) + np.arange(5)[:, None]
+    assert isinstance(make_oracle(line, "pursuit"), PurePursuitOracle)
+    assert isinstance(make_oracle(line), RacingOracle)  # the default for new datasets
     assert np.array_equal(by_name, direct)
     assert default_params("pursuit") == OracleParams().__dict__
 
@@ -58,6 +60,39 @@ def test_the_racing_oracle_stays_on_the_road_and_repeats_itself():
     assert len(first) == 250 and np.array_equal(first, again)
     assert farthest < ROAD_HALF_WIDTH  # the car's centre never left the road
     assert first[:, 1].max() == pytest.approx(1.0, abs=0.01)  # full throttle somewhere
+
+
+def noisy_drive(seed: int, params: RacingParams, noise: float = 0.2) -> tuple[float, float]:
+    """Reward and off-road fraction of one 1000-step drive under collect's steering noise
+    (the same AR(1) perturbation as :func:`gazedrive.sim.collect.record_episode`)."""
+    sim = CarRacingSimulator(top_frames=False)
+    try:
+        sim.reset(seed)
+        oracle, centre = RacingOracle(sim.track(), params), CentreLine(sim.track()[:, 2:4])
+        rng, perturbation, total, off = np.random.default_rng([0, seed, 1]), 0.0, 0.0, 0
+        for step in range(1, 1001):
+            action = oracle.act(sim.car_state()).action.copy()
+            perturbation = 0.9 * perturbation + noise * math.sqrt(1 - 0.81) * rng.normal()
+            action[0] = np.clip(action[0] + perturbation, -1.0, 1.0)
+            result = sim.step(action)
+            total += result.reward
+            off += centre.distance(sim.car_state().position) > ROAD_HALF_WIDTH
+            if result.terminated or result.truncated:
+                break
+        return total, off / step
+    finally:
+        sim.close()
+
+
+def test_the_racing_oracle_recovers_from_collects_steering_noise():
+    # Without the recovery cap the plan's grip-limit speed holds off the line too: on track 0
+    # under collect's noise the car slid off, spun and circled on the grass (reward ~100,
+    # ~80 % of steps off the road). With it the car slows down off its line and comes back.
+    reward, off_road = noisy_drive(0, RacingParams())
+    never = RacingParams(line_tolerance=1e3, heading_tolerance=4.0)  # the cap never applies
+    reward_without, off_without = noisy_drive(0, never)
+    assert reward > 800 and off_road < 0.1
+    assert reward_without < reward - 300 and off_without > 3 * off_road
 
 
 def test_the_racing_line_is_a_pure_function_of_the_track_and_inside_the_road():
@@ -105,10 +140,11 @@ def test_parameters_of_another_oracle_are_refused():
         CollectConfig(oracle_name="fast")
     with pytest.raises(ValueError, match="margin must be below the road half width"):
         RacingParams(margin=7.0)
-    # The field's untouched default (the pursuit oracle's parameters) stands for the
-    # named oracle's own defaults.
-    assert CollectConfig(oracle_name="racing").oracle == default_params("racing")
-    assert CollectConfig().oracle == default_params("pursuit")
+    # The field's untouched default (the default oracle's parameters) stands for the
+    # named oracle's own defaults; new datasets are the racing oracle's.
+    assert CollectConfig(oracle_name="pursuit").oracle == default_params("pursuit")
+    assert CollectConfig().oracle == default_params("racing")
+    assert CollectConfig().oracle_name == "racing"
 
 
 def test_a_bad_oracle_name_is_one_line_and_writes_nothing(tmp_path, capsys):
@@ -128,7 +164,10 @@ def test_collect_with_the_racing_oracle_records_its_name(tmp_path):
     collect = DatasetInfo.read(out).collect
     assert collect["oracle_name"] == "racing"
     assert dataset_oracle(collect) == ("racing", default_params("racing"))
-    assert dataset_oracle({}) == ("pursuit", None)  # a dataset no oracle recorded
+    # A collect config from before oracles had names: the pursuit oracle recorded it; no
+    # collect config at all (a person drove): today's default labels it.
+    assert dataset_oracle({"noise": 0.2, "oracle": default_params("pursuit")})[0] == "pursuit"
+    assert dataset_oracle({}) == ("racing", None)
 
 
 @pytest.mark.slow

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from gazedrive.cli.arguments import add_ray, positive_int
+from gazedrive.sim.oracles import ORACLES
 
 EPILOG = """\
 stages: collect → gaze synth → sync → salmaps → per seed: train roadsal, model1 (Net2),
@@ -85,6 +86,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         "CarRacing's own chase view)",
     )
     p.add_argument(
+        "--oracle",
+        choices=ORACLES,
+        help="the expert that drives the collected data and labels DAgger's drives (default "
+        "racing; pursuit, the centre-line follower, continues a reproduction made before "
+        "2026-12-20); a user's --data keeps the oracle its collect config names",
+    )
+    p.add_argument(
         "--driving-models",
         type=_models,
         metavar="M[,M...]",
@@ -140,6 +148,11 @@ def run(args: argparse.Namespace) -> int:
             if given is not None:
                 raise GazedriveError(f"{flag} is for --data DS (a dataset of your own)")
     else:
+        if args.oracle:
+            raise GazedriveError(
+                f"--oracle is for collected data; {args.data} keeps the oracle its collect "
+                "config names (for DAgger's labels and the oracle row)"
+            )
         from gazedrive.data.info import DatasetInfo
         from gazedrive.reproduce.user_data import held_out_tracks_driven, plan_user_data
 
@@ -162,6 +175,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"data: {user.source} (gaze: {user.gaze})")
     if args.camera:
         scale = dataclasses.replace(scale, camera=args.camera)
+    if args.oracle:
+        scale = dataclasses.replace(scale, oracle=args.oracle)
     if args.driving_models:
         scale = dataclasses.replace(scale, driving_models=args.driving_models)
     if args.workers:

@@ -48,7 +48,11 @@ def _collect(scale: Scale, data: Path, ray: str | None) -> None:
     from gazedrive.sim.collect import CollectConfig, collect
 
     config = CollectConfig(
-        episodes=scale.episodes, max_steps=scale.max_steps, noise=scale.noise, camera=scale.camera
+        episodes=scale.episodes,
+        max_steps=scale.max_steps,
+        noise=scale.noise,
+        camera=scale.camera,
+        oracle_name=scale.oracle,
     )
     resume = (data / constants.META_DIR / constants.INFO_FILE).is_file()
     collect(config, data, workers=scale.workers, resume=resume, overwrite=False, ray=ray)

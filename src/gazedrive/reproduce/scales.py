@@ -48,6 +48,9 @@ class Scale(StageConfig):
     closed_loop_tracks: int
     closed_loop_steps: int
     camera: str = "hood"  # the paper's front-facing view; --camera top for CarRacing's own
+    # The expert that drives the collection and labels DAgger (gazedrive.sim.oracles): the
+    # racing oracle since 2026-12-20; --oracle pursuit continues a reproduction made before.
+    oracle: str = "racing"
     # Simulator processes (collect, DAgger's drives, the closed loop): a speed setting only,
     # hashed into no stage (the drives and episodes do not depend on it), so a run resumed
     # with another count redoes nothing. Default: the cores this process may use.

@@ -6,7 +6,7 @@ import contextlib
 import math
 import shutil
 import signal
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -25,9 +25,9 @@ from gazedrive.parallel import Executor, require_folder
 from gazedrive.sim.cameras import camera_params, make_camera
 from gazedrive.sim.env import ENV_ID, FPS
 from gazedrive.sim.gym_env import camera_env
-from gazedrive.sim.oracle import OracleParams
 from gazedrive.sim.oracles import (
     DEFAULT_ORACLE,
+    LEGACY_ORACLE,
     ORACLES,
     default_params,
     make_oracle,
@@ -86,17 +86,17 @@ class CollectConfig(StageConfig):
     oracle_name: str = field(
         default=DEFAULT_ORACLE,
         metadata={
-            "help": "the expert that drives and labels: pursuit (centre line, cautious "
-            "speeds; every earlier dataset) or racing (racing line, braking planned: "
-            "sim/racing_oracle.py)",
+            "help": "the expert that drives and labels: racing (racing line, braking "
+            "planned, recovers off the line: sim/racing_oracle.py) or pursuit (centre line, "
+            "cautious speeds; every dataset before 2026-12-20)",
             "choices": ORACLES,
             "flag": "--oracle",
         },
     )
     oracle: dict = field(
-        default_factory=lambda: asdict(OracleParams()),
+        default_factory=lambda: default_params(DEFAULT_ORACLE),
         metadata={
-            "help": "the oracle's parameters (OracleParams for pursuit, RacingParams for racing)"
+            "help": "the oracle's parameters (RacingParams for racing, OracleParams for pursuit)"
         },
     )
 
@@ -113,9 +113,9 @@ class CollectConfig(StageConfig):
             raise ValueError(
                 "the top-down camera renders 96×96 only; use --camera hood for other sizes"
             )
-        if self.oracle_name != DEFAULT_ORACLE and self.oracle == asdict(OracleParams()):
-            # The field's default is the pursuit oracle's parameters (so earlier datasets'
-            # info.json reads the same); another oracle left at that default gets its own.
+        if self.oracle_name != DEFAULT_ORACLE and self.oracle == default_params(DEFAULT_ORACLE):
+            # The field's default is the default oracle's parameters; another oracle left at
+            # that default gets its own.
             object.__setattr__(self, "oracle", default_params(self.oracle_name))
         oracle_params(self.oracle_name, self.oracle)
 
@@ -236,7 +236,7 @@ def _check_resumable(info_path: Path, config: CollectConfig) -> None:
     except GazedriveError as exc:
         raise GazedriveError(f"cannot resume: {exc}") from exc
     # A dataset recorded before collect named its oracle was recorded by the pursuit one.
-    previous = {"oracle_name": DEFAULT_ORACLE, **previous}
+    previous = {"oracle_name": LEGACY_ORACLE, **previous}
     check_resume(info_path, previous, config.to_dict(), COLLECT_RESUME)
 
 

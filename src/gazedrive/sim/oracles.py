@@ -3,7 +3,7 @@
 ``pursuit`` is :class:`gazedrive.sim.oracle.PurePursuitOracle` (centre line, cautious
 speeds; every dataset recorded before 2026-12-20 comes from it, and it stays bit-for-bit the
 same); ``racing`` is :class:`gazedrive.sim.racing_oracle.RacingOracle` (racing line, braking
-planned from the car's measured limits). Both read only the car's true state and the track
+planned from the car's measured limits), the default for new datasets. Both read only the car's true state and the track
 and answer ``act(car) -> OracleDecision``, so every caller takes either. A dataset records
 the one that drove it in its collect config (``oracle_name`` and ``oracle``, the params);
 :func:`dataset_oracle` reads them back, so DAgger's labels and the evaluation's oracle row
@@ -21,7 +21,11 @@ from gazedrive.sim.base import CarState
 from gazedrive.sim.oracle import OracleDecision, OracleParams, PurePursuitOracle
 from gazedrive.sim.racing_oracle import RacingOracle, RacingParams
 
-DEFAULT_ORACLE = "pursuit"
+# New collections (collect, reproduce, a human drive's oracle labels) use the racing oracle
+# since 2026-12-20 (issue 27); a dataset whose collect config names no oracle was recorded
+# before oracles had names, by the pursuit one.
+DEFAULT_ORACLE = "racing"
+LEGACY_ORACLE = "pursuit"
 _CLASSES: dict[str, tuple[type, type]] = {
     "pursuit": (PurePursuitOracle, OracleParams),
     "racing": (RacingOracle, RacingParams),
@@ -67,10 +71,12 @@ def make_oracle(
 
 
 def dataset_oracle(collect: dict[str, Any] | None) -> tuple[str, dict[str, Any] | None]:
-    """(name, params) of the oracle a dataset's recorded collect config names; a dataset
-    without one (a human drive, or none at all) gets the default oracle and its defaults."""
-    collect = collect or {}
-    name = str(collect.get("oracle_name", DEFAULT_ORACLE))
+    """(name, params) of the oracle a dataset's recorded collect config names. A collect
+    config without a name predates named oracles: the pursuit one recorded it. A dataset with
+    no collect config (a human drive, or none at all) gets today's default and its defaults."""
+    if not collect:
+        return DEFAULT_ORACLE, None
+    name = str(collect.get("oracle_name", LEGACY_ORACLE))
     _check_name(name)
     params = collect.get("oracle")
     return name, (dict(params) if isinstance(params, dict) else None)

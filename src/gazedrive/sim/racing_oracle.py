@@ -29,6 +29,16 @@ Method, built once per track (deterministic, cached per track):
    full throttle at full lock): full throttle on straights; above it, brake
    ``brake_gain``·(v − v_plan) up to ``max_brake`` (below 0.9, which locks the wheels and
    leaves no grip to steer with).
+4. **Recovery.** The plan is the grip limit on the line; off it (on grass, 60 % of the road's
+   grip) or sideways the same speed slides the car further off, and a car that spun circled on
+   the grass for the rest of the drive (collect's steering noise 0.2 left the unrecovering
+   oracle off the road ~80 % of the time). So the planned speed is capped: from the plan at
+   ``line_tolerance`` units off the line down to ``recover_speed`` at ``recover_distance``
+   units further, and at ``recover_speed`` whenever the heading is more than
+   ``heading_tolerance`` off the line's; a target behind the car (after a spin) is turned to
+   at full lock. The clean drive almost never meets the cap (the held-out benchmark moved by
+   −0.6 reward); it matters for collect's noisy drives and for DAgger's labels, which are the
+   oracle's answers in the states a learning driver leaves it in.
 
 Car limits, measured on the real simulator (gymnasium 1.4.0 CarRacing-v3) with road friction
 everywhere (FRICTION_LIMIT ÷ 0.6 with every tile's ``road_friction`` 0.6, so grass and tiles
@@ -88,6 +98,14 @@ class RacingParams:
     brake_gain: float = 0.025
     max_brake: float = 0.8
     gas_steer_cut: float = 0.65  # gas × (1 − cut·|steer| / STEER_LIMIT)
+    # Recovery, for the states a perturbed or learned driver leaves the oracle in (collect's
+    # steering noise, DAgger's labels): off the line or sliding, the plan's speed is capped.
+    line_tolerance: float = 2.0  # units off the line before the cap starts
+    recover_distance: float = (
+        5.0  # units beyond the tolerance at which the cap reaches recover_speed
+    )
+    recover_speed: float = 40.0  # units/s: the cap's floor
+    heading_tolerance: float = 0.25  # rad between the car's heading and the line's before the cap
 
     def __post_init__(self) -> None:
         for name, value in asdict(self).items():
@@ -236,6 +254,9 @@ class RacingOracle:
         wheel = math.atan2(2 * WHEELBASE * math.sin(alpha), distance)
         steer = float(np.clip(-p.steer_gain * wheel, -1.0, 1.0))  # CarRacing: negative = left
         v_target = float(self.speed[self._walk(nearest, p.preview * car.speed)])
+        v_target = min(v_target, self._recovery_cap(pos, fwd, nearest, v_target))
+        if abs(alpha) > math.pi / 2:  # the target is behind (after a spin): turn at full lock
+            steer = -1.0 if alpha > 0 else 1.0
         if car.speed < v_target:
             cap = max(0.0, 1.0 - p.gas_steer_cut * min(abs(steer), STEER_LIMIT) / STEER_LIMIT)
             gas, brake = float(np.clip(p.gas_gain * (v_target - car.speed), 0.0, cap)), 0.0
@@ -244,3 +265,23 @@ class RacingOracle:
             brake = float(np.clip(p.brake_gain * (car.speed - v_target), 0.0, p.max_brake))
         action = np.array([steer, gas, brake], dtype=np.float32)
         return OracleDecision(action, target.copy(), nearest, v_target)
+
+    def _recovery_cap(
+        self, pos: np.ndarray, fwd: np.ndarray, nearest: int, planned: float
+    ) -> float:
+        """The speed allowed away from the line: the plan within ``line_tolerance`` of it and
+        with the car heading along it; falling linearly to ``recover_speed`` over the next
+        ``recover_distance`` units, and at most ``recover_speed`` when the heading is more than
+        ``heading_tolerance`` off the line's. The plan is the grip limit on the line: off it,
+        on grass (60 % of the road's grip) or sideways, the same speed slides the car off."""
+        p = self.params
+        off = float(np.hypot(*(pos - self.points[nearest])))
+        tangent = self.points[(nearest + 1) % len(self.points)] - self.points[nearest]
+        cos = float(fwd @ tangent) / max(float(np.hypot(*tangent)), 1e-9)
+        excess = max(0.0, off - p.line_tolerance)
+        cap = planned - (planned - p.recover_speed) * min(
+            1.0, excess / max(p.recover_distance, 1e-9)
+        )
+        if math.acos(max(-1.0, min(1.0, cos))) > p.heading_tolerance:
+            cap = min(cap, p.recover_speed)
+        return max(cap, min(planned, p.recover_speed))
