@@ -204,7 +204,7 @@ def _drive_group(seeds: list[int], steps: int, act=None, replay=None):
     from gazedrive.sim.oracle import OracleParams
 
     specs = [asdict(DriveSpec(seed=s, max_steps=steps)) for s in seeds]
-    group = DriveGroup(specs, CAMERA, SIZE, asdict(OracleParams()))
+    group = DriveGroup(specs, CAMERA, SIZE, asdict(OracleParams()), oracle_name="pursuit")
     recorded = []
     started = time.perf_counter()
     live, frames, speeds = group.observe()

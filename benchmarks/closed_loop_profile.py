@@ -64,7 +64,9 @@ PARTS: list[tuple[str, list[Rule], bool]] = [
 def _drive(specs: list[dict], act, path: str) -> tuple[float, int]:
     """One group driven to the end in this process; (seconds, drive-steps)."""
     make_env = before_env if path == "before" else None
-    group = DriveGroup(specs, CAMERA, SIZE, asdict(OracleParams()), make_env=make_env)
+    group = DriveGroup(
+        specs, CAMERA, SIZE, asdict(OracleParams()), make_env=make_env, oracle_name="pursuit"
+    )
     live, frames, speeds = group.observe()
     steps, started = 0, time.perf_counter()
     while live:

@@ -27,7 +27,7 @@ def _serve(conn, specs: list[dict], camera: str, frame_size: int, oracle: dict) 
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops the workers
     try:
-        group = DriveGroup(specs, camera, frame_size, oracle)
+        group = DriveGroup(specs, camera, frame_size, oracle, oracle_name="pursuit")
         conn.send(("ok", group.observe()))
         while True:
             command, payload = conn.recv()
@@ -71,7 +71,7 @@ class _Local:
     """The same interface as :class:`_Remote`, in this process."""
 
     def __init__(self, specs: list[dict], camera: str, frame_size: int, oracle: dict) -> None:
-        self.group = DriveGroup(specs, camera, frame_size, oracle)
+        self.group = DriveGroup(specs, camera, frame_size, oracle, oracle_name="pursuit")
         self.reply: Any = self.group.observe()
 
     def send(self, command: str, payload: Any = None) -> None:

@@ -200,7 +200,7 @@ def test_the_oracle_drives_without_drawing_frames_and_scores_the_same():
     oracle = asdict(OracleParams())
     results = {}
     for looks in (True, False):
-        group = DriveGroup(specs, "hood", 96, oracle, looks=looks)
+        group = DriveGroup(specs, "hood", 96, oracle, looks=looks, oracle_name="pursuit")
         first = [d.base.frame.copy() for d in group.drives]
         live, _, _ = group.observe()
         while live:

@@ -240,7 +240,8 @@ def test_closed_loop_drives_the_gymnasium_env_and_hands_its_gaze_to_the_policy()
 
 
 def test_a_policy_without_gaze_gets_none_and_nan_gaze_is_what_a_bare_env_gives():
-    group = DriveGroup([asdict(DriveSpec(seed=3, max_steps=5))], "hood", 32, asdict(OracleParams()))
+    specs = [asdict(DriveSpec(seed=3, max_steps=5))]
+    group = DriveGroup(specs, "hood", 32, asdict(OracleParams()), oracle_name="pursuit")
     assert isinstance(group.drives[0].env.unwrapped, CarRacingCameraEnv)
     assert np.isnan(group.gaze()).all() and group.gaze().shape == (1, 2)
     group.close()

@@ -69,8 +69,9 @@ def noisy_drive(seed: int, params: RacingParams, noise: float = 0.2) -> tuple[fl
     try:
         sim.reset(seed)
         oracle, centre = RacingOracle(sim.track(), params), CentreLine(sim.track()[:, 2:4])
-        rng, perturbation, total, off = np.random.default_rng([0, seed, 1]), 0.0, 0.0, 0
-        for step in range(1, 1001):
+        rng, perturbation, total, off, steps = np.random.default_rng([0, seed, 1]), 0.0, 0.0, 0, 0
+        while steps < 1000:
+            steps += 1
             action = oracle.act(sim.car_state()).action.copy()
             perturbation = 0.9 * perturbation + noise * math.sqrt(1 - 0.81) * rng.normal()
             action[0] = np.clip(action[0] + perturbation, -1.0, 1.0)
@@ -79,7 +80,7 @@ def noisy_drive(seed: int, params: RacingParams, noise: float = 0.2) -> tuple[fl
             off += centre.distance(sim.car_state().position) > ROAD_HALF_WIDTH
             if result.terminated or result.truncated:
                 break
-        return total, off / step
+        return total, off / steps
     finally:
         sim.close()
 

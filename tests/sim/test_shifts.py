@@ -154,7 +154,13 @@ def test_a_drive_spec_draws_its_drive_under_the_shift():
     """DriveSpec.shift reaches the drive's camera env (lockstep and DAgger build drives
     from specs); the policy is shown the shifted frames, the car drives the same."""
     drives = [
-        Drive(DriveSpec(seed=SEED, max_steps=20, shift=s), "hood", 96, vars(OracleParams()))
+        Drive(
+            DriveSpec(seed=SEED, max_steps=20, shift=s),
+            "hood",
+            96,
+            vars(OracleParams()),
+            oracle_name="pursuit",
+        )
         for s in ((), ("colors",))
     ]
     try:
