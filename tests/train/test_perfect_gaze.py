@@ -27,7 +27,6 @@ from gazedrive.models.pipeline import Pipeline, RunPolicy
 from gazedrive.models.run_info import RunInfo
 from gazedrive.sim.lockstep import DriveSpec, run_groups
 from gazedrive.train.config import resolve_config
-from gazedrive.train.dagger import DaggerConfig, dagger
 from gazedrive.train.loop import fit
 from gazedrive.train.policy import PerfectGazePolicy, policy_for, true_maps
 from gazedrive.train.tasks import driver_input, make_task
@@ -175,19 +174,6 @@ def test_the_bound_needs_synthetic_gaze(gaze_run, tmp_path):
     (moved / "config.json").write_text(config)
     with pytest.raises(GazedriveError, match="SynthGazeConfig"):
         PerfectGazePolicy(moved)
-
-
-def test_dagger_refuses_a_perfect_gaze_driver_before_writing_anything(gaze_run, tmp_path):
-    # Its drives would record no gaze to train the next round on. The refusal comes before
-    # out/ is made, so that a second try is refused for the same reason, not as "not a
-    # DAgger run" because of what the first left behind.
-    run, _ = gaze_run
-    out = tmp_path / "dagger"
-    config = DaggerConfig(rounds=1, drives_per_round=1, max_steps=20, epochs_per_round=1)
-    for _ in range(2):
-        with pytest.raises(GazedriveError, match=r"perfect-gaze driver .* DAgger's drives"):
-            dagger(run, out, config, progress=False)
-        assert not out.exists()
 
 
 def test_drive_model_refuses_a_perfect_gaze_driver(gaze_run, capsys):

@@ -20,6 +20,9 @@ held-out 900000+), the oracle's action executed with probability β_i = β0^i pe
 every visited frame with the oracle's action for that true state, appends the drives to
 OUT/data (hard links to the base dataset's episodes + the new ones) and fine-tunes the driver
 on all of it. Works for Model1/2/3: their attention nets are frozen and need no new gaze.
+Drivers trained on the true gaze maps (--input gaze, any fusion) get the synthetic driver's
+gaze of each drive, synced and mapped like the dataset's; a person's gaze (mouse, Tobii,
+OGAMA, EyeLink) is refused: nobody watched the drives.
 OUT ends as a driver run folder (the last round's); OUT/dagger.json has the per-round curve.
 """
 

@@ -21,10 +21,27 @@ car stranded in the grass teach nothing about driving the lap.
 Attention drivers (Model2/3) work unchanged: their RoadSal or Net1 is frozen and computes
 its map from the frames, so DAgger needs no new gaze.
 
+Drivers that train on the dataset's true gaze maps (``input: gaze``: the training-only
+fusions coverage-loss, gaze-dropout and gaze-reg, and the perfect-gaze bound) need a map for
+every frame they train on, DAgger's drives included (:mod:`gazedrive.train.dagger_gaze`).
+Each drive's gaze is the synthetic driver's, made *offline* from the recorded true states:
+``synthesize`` on the drive's table, track and metadata with the base dataset's own
+``gaze/config.json`` and the episode's index as seed, then synced and mapped into the sync
+and salmaps folders the base run trained with, with their saved settings. That is exactly
+the eye model, tracker noise, blinks, clock and sync window that made the base dataset's
+maps, so a DAgger frame's map is the same kind of map as a dataset frame's. The env's
+online ``info["gaze"]`` (which a perfect-gaze driver's policy drives with) is the eye
+alone, without the tracker and sync that every training map went through; training on it
+would give DAgger's frames cleaner maps than the rest. A dataset whose gaze is a person's
+(mouse, Tobii, OGAMA, EyeLink) is refused before anything is written: nobody watched
+DAgger's drives, so its episodes would have no maps.
+
 Folder ``OUT``::
 
     OUT/data/                    the aggregated dataset: the base dataset's episodes (hard
-                                 links, nothing copied) + every round's drives
+                                 links, nothing copied) + every round's drives; for a
+                                 gaze-map driver also gaze/, its sync/<hash>/ and
+                                 salmaps/<hash>/ (links + every drive's gaze)
     OUT/rounds/round_NN/         the training run of round NN (round_00 is the base run's copy)
     OUT/dagger.json              config, and one entry per completed round (the commit point)
     OUT/config.json, weights...  the last completed round's run (OUT is a driver run folder)
@@ -54,7 +71,15 @@ from gazedrive.parallel import require_ray
 from gazedrive.sim.lockstep import DriveSpec, run_groups, summarise
 from gazedrive.sim.oracles import dataset_oracle
 from gazedrive.train.dagger_config import CURVE_SEED_BASE, DAGGER_RESUME, DaggerConfig
-from gazedrive.train.policy import is_perfect_gaze, policy_for
+from gazedrive.train.dagger_gaze import (
+    GazeFolders,
+    add_gaze,
+    check_gaze,
+    gaze_files,
+    link_file,
+    link_gaze,
+)
+from gazedrive.train.policy import policy_for
 
 EPISODE_BASE = 100_000  # DAgger episodes are numbered from here, round·1000 + drive
 RUN_FILES = (CONFIG_FILE, WEIGHTS_FILE, ATTENTION_FILE, "metrics.jsonl")
@@ -70,13 +95,7 @@ def link_dataset(source: Path, target: Path) -> None:
     )
     for sub in (constants.DATA_DIR, constants.FRAMES_DIR):
         for path in (source / sub).glob("ep_*"):
-            dest = target / sub / path.name
-            if dest.exists():
-                continue
-            try:
-                os.link(path, dest)
-            except OSError:  # a copy is written whole or not at all: a rerun skips what exists
-                atomic_write(dest, lambda tmp, path=path: shutil.copy2(path, tmp))
+            link_file(path, target / sub / path.name)
     rebuild_index(target)
 
 
@@ -85,10 +104,18 @@ def round_episodes(config: DaggerConfig, round_: int) -> list[int]:
 
 
 def drop_episodes(data: Path, indices: list[int]) -> None:
-    """Remove a half-done round's episodes (data file first: it is the commit point)."""
+    """Remove a half-done round's episodes and the gaze derived from them.
+
+    The data file goes first: it is the episode's commit point (the drive writes frames,
+    then it), so once it is gone the episode is not in the dataset whatever a kill leaves.
+    Then the frames, then what ``add_gaze`` made from the episode, in the order it made it
+    (stream, synced gaze, maps). A dropped episode's clock.json entry stays: the round drives
+    the same episode again, and its sync replaces the entry."""
     for i in indices:
         (data / constants.DATA_DIR / f"{episode_name(i)}.parquet").unlink(missing_ok=True)
         (data / constants.FRAMES_DIR / f"{episode_name(i)}.npz").unlink(missing_ok=True)
+        for path in gaze_files(data, i):
+            path.unlink(missing_ok=True)
 
 
 def dagger(
@@ -115,18 +142,15 @@ def dagger(
         raise GazedriveError(
             f"{base_run}: no {WEIGHTS_FILE}; DAgger needs a trained driver run (train it first)"
         )
-    if is_perfect_gaze(base):  # before anything is written to out: a retry gets this again
-        raise GazedriveError(
-            f"{base_run / CONFIG_FILE}: a perfect-gaze driver (input 'gaze', fusion "
-            f"{base.fusion!r}) trains on each frame's true gaze map, and DAgger's drives "
-            "record no gaze; DAgger needs a driver that sees the frames (and the speed) only"
-        )
     if not (Path(base.data) / constants.META_DIR).is_dir():  # before anything is written to out
         raise GazedriveError(
             f"{base_run / CONFIG_FILE}: field 'data' is {base.data!r}, not a dataset folder from "
             f"here (a run saved before folders were stored absolute names it relative to the "
             "folder it was trained from: run dagger from there)"
         )
+    # Also before anything is written to out (a retry is refused for the same reason): a
+    # gaze-map driver's dataset must hold the synthetic model's gaze only.
+    gaze = check_gaze(base_run, base)
     state_path = out / "dagger.json"
     state = read_json(state_path, "DAgger progress") if state_path.is_file() else None
     if state is None and out.is_dir() and any(out.iterdir()):
@@ -143,10 +167,10 @@ def dagger(
         state = {"config": config.to_dict(), "base_run": str(base_run.absolute()), "rounds": []}
         write_json(state_path, state)
     if not state["rounds"]:
-        state["rounds"].append(_start(base_run, out, base, config, progress, ray))
+        state["rounds"].append(_start(base_run, out, base, config, gaze, progress, ray))
         write_json(state_path, state)
     for round_ in range(len(state["rounds"]), config.rounds + 1):
-        state["rounds"].append(_round(base_run, out, base, config, round_, progress, ray))
+        state["rounds"].append(_round(out, base, config, gaze, round_, progress, ray))
         write_json(state_path, state)  # the round's commit point
     _copy_run(out / "rounds" / f"round_{config.rounds:02d}", out)
     return state
@@ -170,22 +194,26 @@ def _start(
     out: Path,
     base: RunInfo,
     config: DaggerConfig,
+    gaze: GazeFolders | None,
     progress: bool,
     ray: str | None = None,
 ) -> dict[str, Any]:
-    """Round 0: the base dataset linked into ``out/data``, the base driver and its curve;
-    its dagger.json row. Safe to run again after a kill: every step redoes or skips."""
+    """Round 0: the base dataset linked into ``out/data`` (with the gaze a gaze-map driver
+    trained on), the base driver and its curve; its dagger.json row. Safe to run again
+    after a kill: every step redoes or skips."""
     link_dataset(Path(base.data), out / "data")
+    if gaze is not None:
+        link_gaze(Path(base.data), out / "data", gaze)
     _copy_run(base_run, out / "rounds" / "round_00")
     curve = _curve(out / "rounds" / "round_00", base, config, progress, ray)
     return {"round": 0, "beta": 1.0, "episodes": [], "curve": curve}
 
 
 def _round(
-    base_run: Path,
     out: Path,
     base: RunInfo,
     config: DaggerConfig,
+    gaze: GazeFolders | None,
     round_: int,
     progress: bool,
     ray: str | None = None,
@@ -200,6 +228,8 @@ def _round(
     drop_episodes(data, episodes)  # leftovers of a killed attempt at this round
     drives = _drive_round(previous, data, base, config, round_, episodes, progress, ray)
     rebuild_index(data)
+    if gaze is not None:  # the drives' gaze, so that fine-tuning has a map for each frame
+        add_gaze(data, gaze, episodes, progress)
     run = out / "rounds" / f"round_{round_:02d}"
     train = TrainConfig.from_dict(
         {

@@ -142,16 +142,32 @@ def salmaps_dataset(
     config: SaliencyConfig,
     figure: str | Path | None = None,
     progress: bool = True,
+    episodes: list[int] | None = None,
 ) -> Path:
-    """Write maps for every synced episode; return the output folder."""
+    """Write maps for every synced episode (or only ``episodes``, each of which must be
+    synced); return the output folder.
+
+    ``episodes`` adds to the folder (DAgger's new drives): the other episodes' maps stay,
+    and ``overview.png`` is drawn only if the folder has none yet (or ``figure`` asks)."""
     root = Path(root)
     reader = DatasetReader(root)
     synced = sync_folder(root, config.sync_hash or None)  # a hash, a prefix, or the newest
     if config.sync_hash != synced.name:
         config = SaliencyConfig(**{**config.to_dict(), "sync_hash": synced.name})
-    episodes = [
+    have = [
         i for i in reader.episode_indices() if (synced / f"{episode_name(i)}.parquet").is_file()
     ]
+    subset = episodes is not None
+    if episodes is None:
+        episodes = have
+    else:
+        episodes = list(dict.fromkeys(episodes))
+        lacking = sorted(set(episodes) - set(have))
+        if lacking:
+            raise GazedriveError(
+                f"{synced}: no synced gaze for episode(s) {', '.join(map(str, lacking))} of "
+                f"{root}; sync them first"
+            )
     if not episodes:
         raise GazedriveError(f"{synced}: holds no synced episode of {root}")
     out = root / constants.SALMAPS_DIR / config.config_hash()
@@ -178,6 +194,10 @@ def salmaps_dataset(
     config.save(out / "config.json")
     from gazedrive.gaze.maps.figures import overlay_figure
 
-    for path in {out / "overview.png", *([Path(figure)] if figure else [])}:
+    overview = out / "overview.png"
+    # A subset keeps the folder's picture: redrawing it from a few new episodes would cost a
+    # figure per DAgger round and show less of the data than the one there.
+    draw = [overview] if not (subset and overview.is_file()) else []
+    for path in {*draw, *([Path(figure)] if figure else [])}:
         overlay_figure(shown[0], shown[1], path)
     return out

@@ -49,7 +49,7 @@ from gazedrive.gaze.stream import GazeStream, read_stream, stream_episodes
 from gazedrive.gaze.sync.clock import ClockFit, fit_clock
 from gazedrive.gaze.sync.config import SyncConfig
 from gazedrive.gaze.sync.points import sync_points
-from gazedrive.io import atomic_path, write_json
+from gazedrive.io import atomic_path, read_json, write_json
 
 
 def sync_episode(
@@ -73,11 +73,32 @@ def sync_dir(root: str | Path, config: SyncConfig) -> Path:
     return Path(root) / constants.SYNC_DIR / config.config_hash()
 
 
-def sync_dataset(root: str | Path, config: SyncConfig, progress: bool = True) -> pd.DataFrame:
-    """Sync every episode that has a gaze stream; return a per-episode summary."""
+def sync_dataset(
+    root: str | Path,
+    config: SyncConfig,
+    progress: bool = True,
+    episodes: list[int] | None = None,
+) -> pd.DataFrame:
+    """Sync every episode that has a gaze stream (or only ``episodes``, each of which must
+    have one); return a per-episode summary.
+
+    ``episodes`` adds to the folder: the other episodes' files stay, and so do their
+    ``clock.json`` entries (the file is read, merged and replaced atomically, never written
+    through a hard link), so DAgger syncs each round's new drives into the folder its base
+    run trained with."""
     reader = DatasetReader(root)
-    have = stream_episodes(root)
-    episodes = [i for i in reader.episode_indices() if i in set(have)]
+    have = set(stream_episodes(root))
+    subset = episodes is not None
+    if episodes is None:
+        episodes = [i for i in reader.episode_indices() if i in have]
+    else:
+        episodes, known = list(dict.fromkeys(episodes)), set(reader.episode_indices())
+        lacking = [i for i in episodes if i not in known or i not in have]
+        if lacking:
+            raise GazedriveError(
+                f"{Path(root) / constants.GAZE_DIR}: no episode or no gaze stream for episode(s) "
+                f"{', '.join(map(str, lacking))}; sync needs both"
+            )
     if not episodes:
         raise GazedriveError(
             f"{Path(root) / constants.GAZE_DIR}: no gaze streams for this dataset's episodes; run "
@@ -101,7 +122,7 @@ def sync_dataset(root: str | Path, config: SyncConfig, progress: bool = True) ->
         )
         results.append((i, points, fit, stream.source))
     out = sync_dir(root, config)
-    rows, clocks = [], {}
+    rows, clocks = [], _saved_clocks(out) if subset else {}
     for i, points, fit, source in results:
         with atomic_path(out / f"{episode_name(i)}.parquet") as tmp:
             pq.write_table(pa.Table.from_pandas(points, preserve_index=False), tmp)
@@ -125,6 +146,13 @@ def sync_dataset(root: str | Path, config: SyncConfig, progress: bool = True) ->
     write_json(out / "clock.json", clocks)
     config.save(out / "config.json")
     return pd.DataFrame(rows)
+
+
+def _saved_clocks(folder: Path) -> dict:
+    """The folder's clock.json entries, to keep when a subset of episodes is synced (none
+    if the folder has no such file yet)."""
+    path = folder / "clock.json"
+    return read_json(path, "the sync clock fits") if path.is_file() else {}
 
 
 def load_sync(root: str | Path, sync_hash: str, episode: int) -> pd.DataFrame:
