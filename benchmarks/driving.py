@@ -8,12 +8,18 @@ driver and seed, then the mean and 95 % t interval over seeds of the reward and 
 of laps finished. Everything is kept under --out (rerunning skips what is done).
 
     python benchmarks/driving.py --out runs/driving [--scale default|paper] [--seeds 3]
+        [--tracks 100] [--camera hood|top] [--oracle racing|pursuit]
 
 ``--scale`` takes the sizes of ``gazedrive reproduce --scale …`` (one definition:
 ``gazedrive.reproduce.scales``): episodes, driver epochs and batch, DAgger rounds, drives per
 round, epochs per round, curve tracks and held-out tracks; a flag given explicitly wins.
 The README's driving table came from this script at the default scale (dataset: 10 hood
 episodes of up to 1000 steps, noise 0.2; 3 epochs; 3 rounds × 6 drives × 1 epoch).
+Each line also gives the reward as published CarRacing results do: mean ± standard
+deviation over the tracks (pooled over seeds in the summary lines). ``--camera top`` drives
+and records through CarRacing's own chase view (the published agents' view); ``--oracle``
+picks the expert that drives the data and labels DAgger (racing by default, as
+``gazedrive collect``).
 """
 
 from __future__ import annotations
@@ -23,12 +29,16 @@ import json
 import time
 from pathlib import Path
 
+import numpy as np
+
 from gazedrive import machine
+from gazedrive.data.info import DatasetInfo
 from gazedrive.eval.closed_loop import evaluate_closed_loop, held_out_seeds, summarise
 from gazedrive.eval.stats import t_interval
 from gazedrive.models.pipeline import RunPolicy
 from gazedrive.reproduce.scales import SCALES
 from gazedrive.sim.collect import CollectConfig, collect
+from gazedrive.sim.oracles import DEFAULT_ORACLE, ORACLES, dataset_oracle
 from gazedrive.train.config import resolve_config
 from gazedrive.train.dagger import DaggerConfig, dagger
 from gazedrive.train.loop import fit
@@ -43,15 +53,29 @@ def trained(data: Path, run: Path, seed: int, epochs: int, batch: int, **options
     return run
 
 
-def scored(run: Path | None, seeds: list[int], workers: int, cache: Path) -> dict:
-    """Closed-loop summary of a run (None: the oracle), cached beside the run."""
+def scored(
+    run: Path | None, seeds: list[int], workers: int, cache: Path, camera: str, oracle: tuple
+) -> dict:
+    """Closed-loop summary of a run (None: the data's oracle), cached beside the run per
+    number of tracks (a rerun with more tracks drives again)."""
+    cache = cache.with_name(f"{cache.stem}_{len(seeds)}{cache.suffix}")
     if cache.is_file():
         return json.loads(cache.read_text())
     policy = None if run is None else RunPolicy(run)
+    name, params = oracle
     drives = evaluate_closed_loop(
-        policy, seeds, 1000, workers, progress=False, camera="hood", frame_size=96
+        policy,
+        seeds,
+        1000,
+        workers,
+        progress=False,
+        camera=camera,
+        frame_size=96,
+        oracle_name=name,
+        oracle=params,
     )
-    summary = {**summarise(drives), "drives": drives}
+    rewards = [d["reward"] for d in drives]
+    summary = {**summarise(drives), "reward_std": float(np.std(rewards)), "drives": drives}
     cache.write_text(json.dumps(summary))
     return summary
 
@@ -67,6 +91,8 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, help="DAgger rounds (scale: dagger_rounds)")
     parser.add_argument("--drives", type=int, help="drives per round (scale: dagger_drives)")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--camera", choices=("hood", "top"), default="hood")
+    parser.add_argument("--oracle", choices=ORACLES, default=DEFAULT_ORACLE)
     args = parser.parse_args()
     scale = SCALES[args.scale]
     tracks_n = args.tracks or scale.driving_tracks
@@ -78,16 +104,27 @@ def main() -> None:
     data = out / "data"
     if not (data / "meta" / "episodes.parquet").is_file():
         config = CollectConfig(
-            episodes=episodes, max_steps=scale.max_steps, noise=scale.noise, camera=scale.camera
+            episodes=episodes,
+            max_steps=scale.max_steps,
+            noise=scale.noise,
+            camera=args.camera,
+            oracle_name=args.oracle,
         )
         collect(config, data, workers=args.workers, resume=data.exists(), progress=False)
+    expert = dataset_oracle(DatasetInfo.read(data).collect)
     print(
         f"scale {args.scale}: {episodes} episodes, {epochs} epochs (batch {scale.driver_batch}), "
         f"DAgger {rounds} rounds × {drives} drives × {scale.dagger_epochs} epoch(s)"
     )
-    print(f"CPU: {machine.describe()}; {tracks_n} held-out tracks from {tracks[0]}")
-    oracle = scored(None, tracks, args.workers, out / "oracle_eval.json")
-    print(f"oracle: reward {oracle['reward']:.1f}, laps {oracle['laps_finished']}/{tracks_n}")
+    print(
+        f"CPU: {machine.describe()}; {tracks_n} held-out tracks from {tracks[0]}; "
+        f"{args.camera} camera; oracle {expert[0]}"
+    )
+    oracle = scored(None, tracks, args.workers, out / "oracle_eval.json", args.camera, expert)
+    print(
+        f"oracle: reward {oracle['reward']:.1f} ± {oracle['reward_std']:.1f}, "
+        f"laps {oracle['laps_finished']}/{tracks_n}"
+    )
     rows: dict[str, list[dict]] = {
         "Model1": [],
         "Model1 + speed": [],
@@ -115,18 +152,23 @@ def main() -> None:
             "Model1 + speed + DAgger": folder / "model1_dagger",
         }
         for name, run in runs.items():
-            s = scored(run, tracks, args.workers, run / "closed_loop_eval.json")
+            s = scored(
+                run, tracks, args.workers, run / "closed_loop_eval.json", args.camera, expert
+            )
             rows[name].append(s)
             print(
-                f"seed {seed} {name}: reward {s['reward']:.1f}, laps {s['laps_finished']}/"
+                f"seed {seed} {name}: reward {s['reward']:.1f} ± {s['reward_std']:.1f}, "
+                f"laps {s['laps_finished']}/"
                 f"{s['tracks']}, off road {s['off_road_fraction']:.1%}"
             )
         print(f"seed {seed}: {time.perf_counter() - started:.0f} s")
     for name, per_seed in rows.items():
         reward = t_interval([s["reward"] for s in per_seed])
         laps = t_interval([s["laps_finished"] / s["tracks"] for s in per_seed])
+        pooled = np.array([d["reward"] for s in per_seed for d in s["drives"]])
         print(
-            f"=> {name}: reward {reward.mean:.1f} [{reward.low:.1f}, {reward.high:.1f}], laps "
+            f"=> {name}: reward {reward.mean:.1f} [{reward.low:.1f}, {reward.high:.1f}] over "
+            f"seeds, {pooled.mean():.1f} ± {pooled.std():.1f} over {len(pooled)} drives; laps "
             f"finished {laps.mean:.0%} [{laps.low:.0%}, {laps.high:.0%}] over {reward.n} seed(s)"
         )
 

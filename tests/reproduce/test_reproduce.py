@@ -45,6 +45,13 @@ def test_reproduce_test_scale_runs_every_stage_and_resumes(tmp_path, capsys):
     for section in sections:
         assert section in report
     assert "SalFCN" in report and "the mean training map on" in report  # beats it or not
+    # CarRacing's protocol beside the intervals: mean ± std over the drives of results.json.
+    oracle = results["closed_loop"]["drivers"]["Oracle"]
+    rewards = np.array([d["reward"] for d in oracle["drives"]])
+    assert oracle["per_seed"][0]["reward_std"] == pytest.approx(rewards.std())
+    assert (
+        f"| Oracle | {rewards.mean():.1f} | {rewards.mean():.1f} ± {rewards.std():.1f} |" in report
+    )
     for figure in ("mse.png", "closed_loop.png", "dagger.png", "training.png", "attention.png"):
         assert (out / "report" / "figures" / figure).stat().st_size > 1000
     html = (out / "report" / "report.html").read_text()

@@ -325,8 +325,11 @@ def _specs(seeds: list[int], steps: int, shift: tuple[str, ...] = ()) -> list[Dr
 
 
 def _mean(drives: list[dict]) -> dict:
+    """One driver's drives summed up; ``reward_std`` is the standard deviation over its
+    tracks (population, ddof 0), the ± of published CarRacing results."""
     return {
         "reward": float(np.mean([d["reward"] for d in drives])),
+        "reward_std": float(np.std([d["reward"] for d in drives])),
         "lap_fraction": float(np.mean([d["lap_fraction"] for d in drives])),
         "off_road_fraction": float(np.mean([d["off_road_fraction"] for d in drives])),
         "laps_finished": float(np.mean([d["lap_finished"] for d in drives])),

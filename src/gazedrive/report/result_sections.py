@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from gazedrive.report import plots
 from gazedrive.report.document import Document
 from gazedrive.report.verdicts import beats_mean_map, ci_text
@@ -95,6 +97,7 @@ def closed_loop_section(doc: Document, results: dict, figures: Path) -> None:
                 [
                     name,
                     f"{r['reward']:.1f}",
+                    over_tracks(d.get("drives") or []),
                     f"{r['lap_fraction']:.3f}",
                     f"{r['off_road_fraction']:.3f}",
                     f"{r['laps_finished']:.2f}",
@@ -107,6 +110,7 @@ def closed_loop_section(doc: Document, results: dict, figures: Path) -> None:
                 [
                     name,
                     ci_text(ci["reward"], 1),
+                    over_tracks([x for r in d["per_seed"] for x in r.get("drives") or []]),
                     ci_text(ci["lap_fraction"], 3),
                     ci_text(ci["off_road_fraction"], 3),
                     ci_text(ci["laps_finished"], 2),
@@ -114,7 +118,16 @@ def closed_loop_section(doc: Document, results: dict, figures: Path) -> None:
                 ]
             )
     doc.table(
-        ["driver", "reward", "lap fraction", "time off road", "laps finished", "tracks"], rows
+        [
+            "driver",
+            "reward",
+            "reward, mean ± std over drives",
+            "lap fraction",
+            "time off road",
+            "laps finished",
+            "tracks",
+        ],
+        rows,
     )
     setup = results["closed_loop"]
     seen = f", driving on {setup['camera']}-camera frames" if "camera" in setup else ""
@@ -122,7 +135,9 @@ def closed_loop_section(doc: Document, results: dict, figures: Path) -> None:
         f"Held-out track seeds from {setup['track_seeds'][0]} ({len(setup['track_seeds'])} in "
         f"all; each driver drives the first `tracks` of them), at most {setup['max_steps']} "
         f"steps each{seen}. Reward as CarRacing is scored: +1000/N per tile, −0.1 per step. "
-        "Intervals over training seeds; laps finished is the share of drives."
+        "Intervals over training seeds; laps finished is the share of drives. Mean ± std "
+        "over drives: every (seed, track) drive pooled, as published CarRacing results give "
+        "a score (mean ± standard deviation over 100 tracks)."
     )
     bars = {n: d["ci"]["lap_fraction"] for n, d in loop.items() if n != "Oracle"}
     if bars:
@@ -140,6 +155,15 @@ def closed_loop_section(doc: Document, results: dict, figures: Path) -> None:
         )
     if setup.get("shifts"):
         shift_section(doc, setup["shifts"])
+
+
+def over_tracks(drives: list[dict]) -> str:
+    """A driver's reward as published CarRacing results give it: mean ± standard deviation
+    over its drives (population std); — where the results hold no drives."""
+    if not drives:
+        return "—"
+    rewards = np.array([d["reward"] for d in drives], float)
+    return f"{rewards.mean():.1f} ± {rewards.std():.1f}"
 
 
 def shift_section(doc: Document, shifts: dict) -> None:
