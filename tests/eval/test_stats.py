@@ -5,7 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gazedrive.eval.stats import bootstrap_ci, paired_difference, t_interval
+from gazedrive.eval.stats import (
+    bootstrap_ci,
+    holm,
+    paired_difference,
+    paired_p_value,
+    t_interval,
+)
 
 
 def test_interval_contains_the_mean_and_shrinks_with_n():
@@ -51,3 +57,36 @@ def test_t_interval_worked_example():
     assert paired_difference([1.1, 1.3, 1.2], [1.0, 1.0, 1.0]).as_dict() == pytest.approx(
         {"mean": 0.2, "low": d.low, "high": d.high, "n": 3}
     )
+
+
+def test_the_paired_p_value_is_scipys_ttest_rel_and_matches_the_interval():
+    from scipy.stats import ttest_rel
+
+    rng = np.random.default_rng(3)
+    for n in (2, 3, 5, 12):
+        a, b = rng.normal(0.0, 1.0, n), rng.normal(0.4, 1.0, n)
+        assert paired_p_value(a, b) == pytest.approx(ttest_rel(a, b).pvalue, rel=1e-10)
+        # The test the 95 % interval inverts: p < 0.05 exactly when 0 is outside it.
+        diff = paired_difference(a, b)
+        assert (paired_p_value(a, b) < 0.05) == (not diff.low <= 0 <= diff.high)
+    # Differences 0.1, 0.3, 0.2: t = 0.2 / (0.1/√3) = 3.4641, two-sided p(2 df) = 0.07418.
+    assert paired_p_value([1.1, 1.3, 1.2], [1.0, 1.0, 1.0]) == pytest.approx(0.07418, abs=1e-5)
+    assert paired_p_value([1.0], [0.0]) is None  # one pair: no test
+    assert paired_p_value([1.0, 2.0], [1.0, 2.0]) == 1.0  # no difference at all
+    assert paired_p_value([2.0, 3.0, 4.0], [1.0, 2.0, 3.0]) == 0.0  # a constant one
+    with pytest.raises(ValueError, match="same shape"):
+        paired_p_value([1.0, 2.0], [1.0])
+
+
+def test_holm_by_hand():
+    # Sorted 0.01, 0.03, 0.04 → × 3, 2, 1 = 0.03, 0.06, 0.04 → non-decreasing 0.03, 0.06, 0.06.
+    assert holm([0.01, 0.04, 0.03]) == pytest.approx([0.03, 0.06, 0.06])
+    assert holm([0.5, 0.001]) == pytest.approx([0.5, 0.002])
+    assert holm([0.6, 0.9]) == pytest.approx([1.0, 1.0])  # capped at 1
+    assert holm([0.02]) == [0.02] and holm([]) == []
+    # Never below the raw p, never above Bonferroni's m·p.
+    p = np.random.default_rng(0).uniform(0, 0.2, 9)
+    adjusted = np.array(holm(list(p)))
+    assert np.all(adjusted >= p) and np.all(adjusted <= np.minimum(1, 9 * p) + 1e-15)
+    with pytest.raises(ValueError, match="p-values"):
+        holm([0.2, 1.5])

@@ -181,9 +181,11 @@ def test_a_study_resumes_only_with_the_settings_its_runs_were_trained_with(repro
     assert (run / "weights.safetensors").stat().st_mtime_ns == stamp
     [was], [now] = first["table"]["Model1"]["per_seed"], longer["table"]["Model1"]["per_seed"]
     assert (was["max_steps"], now["max_steps"], now["mse"]) == (30, 60, was["mse"])
-    assert json.loads((run / "study_eval.json").read_text()) == {
-        k: v for k, v in now.items() if k != "seed"
+    kept = json.loads((run / "study_eval.json").read_text())
+    assert {k: kept[k] for k in ("mse", "reward", "laps_finished", "tracks", "max_steps")} == {
+        k: now[k] for k in ("mse", "reward", "laps_finished", "tracks", "max_steps")
     }
+    assert now["track_rewards"] == [d["reward"] for d in kept["drives"]]  # the per-track rewards
     # An older study's files resume as they are: its config.json holding a setting the study
     # no longer has, its study_eval.json no max_steps (driven with the config's, not again).
     eval_file = run / "study_eval.json"

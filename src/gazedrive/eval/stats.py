@@ -79,3 +79,41 @@ def paired_difference(a: np.ndarray, b: np.ndarray, confidence: float = 0.95) ->
     if a.shape != b.shape:
         raise ValueError(f"paired values need the same shape, got {a.shape} and {b.shape}")
     return t_interval(a - b, confidence)
+
+
+def paired_p_value(a: np.ndarray, b: np.ndarray) -> float | None:
+    """Two-sided p-value of the paired t test of mean(a - b) = 0 (``scipy.stats.ttest_rel``),
+    the test :func:`paired_difference`'s interval inverts: p < 0.05 exactly when its 95 %
+    interval excludes 0. None for fewer than 2 pairs (no test). Differences without spread
+    have no t statistic: all zero gives p = 1 (no difference at all), a constant non-zero
+    difference p = 0 (scipy returns NaN and ±inf's p there)."""
+    from scipy.stats import t
+
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    if a.shape != b.shape:
+        raise ValueError(f"paired values need the same shape, got {a.shape} and {b.shape}")
+    diff = _checked(a - b, 0.95, "paired_p_value")
+    if diff.size < 2:
+        return None
+    mean, sd = float(diff.mean()), float(diff.std(ddof=1))
+    if sd == 0.0:
+        return 1.0 if mean == 0.0 else 0.0
+    statistic = mean / (sd / np.sqrt(diff.size))
+    return float(2 * t.sf(abs(statistic), diff.size - 1))
+
+
+def holm(p_values: list[float]) -> list[float]:
+    """Holm–Bonferroni adjusted p-values, in the order given: the k-th smallest of m is
+    multiplied by (m − k + 1), then made non-decreasing in that order and capped at 1. A
+    comparison is called at level α when its adjusted p is below α; the chance of calling
+    any true null among the m is then at most α (Holm 1979), with no assumption on how the
+    comparisons depend on each other (they share Model1's runs here)."""
+    p = np.asarray(p_values, dtype=np.float64)
+    if p.ndim != 1 or np.any(~np.isfinite(p)) or np.any((p < 0) | (p > 1)):
+        raise ValueError(f"holm needs p-values in [0, 1], got {list(p_values)}")
+    order = np.argsort(p, kind="stable")
+    m = p.size
+    scaled = np.minimum(1.0, (m - np.arange(m)) * p[order])
+    adjusted = np.empty(m)
+    adjusted[order] = np.maximum.accumulate(scaled)
+    return [float(v) for v in adjusted]

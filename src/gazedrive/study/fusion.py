@@ -14,11 +14,25 @@ or ``gaze``, the true gaze map — in closed loop the synthetic driver's map of 
 state (:mod:`gazedrive.eval.perfect_gaze`): the perfect-gaze upper bound. The training-only
 ones (coverage-loss, gaze-dropout, gaze-reg) take the true gaze maps by default, as their
 papers do, and drive from raw frames. ``--rows fusion:map ...`` adds single rows beyond that grid.
-Every run folder, and every run's evaluation, is kept under ``OUT/``, so a killed study
-continues where it stopped; a study rerun with more rows or seeds reuses the runs it already
-has, and one with other closed-loop sizes (--tracks, --max-steps) drives its runs again
-without retraining them. A rerun that would train differently (--epochs, --batch-size,
---no-speed-input, another RUN_DIR) is refused: its runs would not be the ones it asks for.
+With ``--dagger`` every run, once trained, is DAgger'd with the reproduction's own
+driving-section settings (:mod:`gazedrive.study.dagger_settings`; the training seed picks
+the DAgger tracks, so the variants of one seed drive the same ones) in
+``OUT/seed_<s>/<variant>/dagger/``, and the DAgger'd driver is the one evaluated. With
+``--shift`` every run is driven again on the same held-out tracks under each visual shift
+(:mod:`gazedrive.sim.shifts`, no retraining). The numbers, their Holm–Bonferroni correction
+and CarRacing's mean ± std over tracks: :mod:`gazedrive.study.fusion_summary`.
+
+Order of work: first every run's training, DAgger and clean evaluation, writing study.json
+and study.md after each (a partial table that says how many runs it holds), then every
+run's shifted drives, writing after each again: a study stopped after hours leaves a
+readable table. Every run folder, and every run's evaluation (``study_eval.json``:
+:mod:`gazedrive.study.fusion_eval`), is kept under ``OUT/``, so a killed study continues
+where it stopped (training and DAgger resume from their last checkpoint or round); a study
+rerun with more rows, seeds or shifts reuses what it already has, and one with other
+closed-loop sizes (--tracks, --max-steps) drives its runs again without retraining them. A
+rerun that would train differently (--epochs, --batch-size, --no-speed-input, --dagger on
+or off, other DAgger settings in RUN_DIR, another RUN_DIR) is refused: its runs would not
+be the ones it asks for.
 """
 
 from __future__ import annotations
@@ -26,26 +40,29 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-import numpy as np
 from tqdm import tqdm
 
-from gazedrive.config import StageConfig
+from gazedrive.config import StageConfig, check_resume
 from gazedrive.data.reader import DatasetReader
 from gazedrive.data.reproduction import require_reproduction
 from gazedrive.errors import GazedriveError
-from gazedrive.eval.closed_loop import evaluate_closed_loop, held_out_seeds, summarise
-from gazedrive.eval.offline import evaluate_run
-from gazedrive.eval.rank_correlation import spearman_bootstrap
-from gazedrive.eval.stats import paired_difference, t_interval
 from gazedrive.io import atomic_write, read_json, write_json
 from gazedrive.models.attention import FUSIONS, TRAINING_ONLY_FUSIONS
 from gazedrive.parallel import workers_field
 from gazedrive.report.study_table import study_markdown
+from gazedrive.sim.shifts import SHIFTS, shift_variants
+from gazedrive.study.dagger_settings import MAX_SEEDS, study_dagger
+from gazedrive.study.fusion_eval import EVAL_FILE, evaluated, study_row
+from gazedrive.study.fusion_summary import (  # noqa: F401 (the study's API, re-exported)
+    BASELINE,
+    METRICS,
+    mse_vs_reward,
+    summarise_study,
+)
 from gazedrive.study.resume import check_study_folder, check_trained_run
 from gazedrive.train.checkpoint import last_complete_epoch
-from gazedrive.train.policy import policy_for
+from gazedrive.train.dagger_config import DAGGER_RESUME, DaggerConfig
 
-BASELINE = "Model1"
 MAP_SOURCES = ("roadsal", "autotasksal", "salfcn", "gaze")
 MAP_LABELS = {"roadsal": "RoadSal", "autotasksal": "Net1", "salfcn": "SalFCN", "gaze": "true gaze"}
 # The reproduction's run folder (runs/seed_<s>/<name>) and TrainConfig option of each net.
@@ -56,13 +73,7 @@ MAP_RUNS = {
 }
 STUDY_FILE = "study.json"
 SCATTER_FILE = "mse_vs_reward.png"
-# The bootstrap of ρ(offline MSE, reward): resamples and seed, fixed so a rerun gives the
-# same interval.
-RHO_RESAMPLES, RHO_SEED = 10_000, 0
-EVAL_FILE = "study_eval.json"
-METRICS = ("mse", "reward", "lap_fraction", "laps_finished")
-# The closed-loop sizes a run's study_eval.json was driven with.
-EVAL_SETTINGS = ("tracks", "max_steps")
+DAGGER_DIR = "dagger"  # a run's DAgger folder under --dagger: OUT/seed_<s>/<variant>/dagger
 
 
 @dataclass(frozen=True)
@@ -116,7 +127,29 @@ class FusionStudyConfig(StageConfig):
     max_steps: int = field(
         default=1000, metadata={"help": "step limit per closed-loop drive", "positive": True}
     )
-    workers: int = workers_field("closed-loop processes (the drives do not depend on it)")
+    workers: int = workers_field(
+        "closed-loop and DAgger processes (the drives do not depend on it)"
+    )
+    dagger: bool = field(
+        default=False,
+        metadata={
+            "help": "DAgger every run after training, with the reproduction's driving-section "
+            "settings (its runs/seed_0/model1_dagger/dagger.json, else its scale, else "
+            "DAgger's defaults), the training seed picking the DAgger tracks, and evaluate "
+            "the DAgger'd driver; costs a DAgger run per training run (rounds × drives of "
+            "driving and fine-tuning each). A study folder is one with DAgger or one without"
+        },
+    )
+    shift: tuple[str, ...] = field(
+        default=(),
+        metadata={
+            "help": "visual shifts to drive every run under as well, on the same held-out "
+            f"tracks, no retraining: {', '.join(SHIFTS)}; a+b composes two into one, all "
+            "stands for each on its own (gazedrive.sim.shifts); reward and laps under each, "
+            "the drop from clean paired by seed and track, and each variant − Model1 under it",
+            "metavar": "NAME",
+        },
+    )
 
     def __post_init__(self) -> None:
         # Each fusion and map is checked against its field's choices by StageConfig; here
@@ -133,6 +166,14 @@ class FusionStudyConfig(StageConfig):
                 )
         if not self.maps:
             raise ValueError(f"maps must name at least one of {', '.join(MAP_SOURCES)}")
+        object.__setattr__(self, "shift", tuple(self.shift))
+        shift_variants(self.shift)  # an unknown name fails here, in one line
+        if self.dagger and self.seeds > MAX_SEEDS:
+            # DAgger's tracks are 500000 + seed·10000 + ...: seeds 0–39 keep them apart.
+            raise ValueError(
+                f"seeds must be at most {MAX_SEEDS} with dagger (DAgger's seed, the training "
+                f"seed, picks its tracks and ranges over 0–{MAX_SEEDS - 1}), got {self.seeds}"
+            )
 
 
 @dataclass(frozen=True)
@@ -185,9 +226,11 @@ def attention_links(root: Path, seed: int, source: str) -> dict[str, str]:
 def study_fusion(
     root: str | Path, out: str | Path, config: FusionStudyConfig, progress: bool = True
 ) -> dict:
-    """Train and evaluate every variant over the seeds; writes OUT/study.json and study.md."""
-    from gazedrive.report.plots import mse_reward_scatter  # matplotlib: not at CLI start
+    """Train (and with ``--dagger`` DAgger) and evaluate every variant over the seeds, then
+    drive each run under the shifts; writes OUT/study.json and study.md after every run, so
+    a study stopped after hours leaves the table of the runs done so far."""
     from gazedrive.train.config import resolve_config
+    from gazedrive.train.dagger import dagger
     from gazedrive.train.loop import fit
 
     root, out = Path(root), Path(out)
@@ -198,16 +241,37 @@ def study_fusion(
     test = reader.episode_indices("test")
     if not test:
         raise GazedriveError(f"{data}: no test episodes to evaluate offline")
-    seeds = held_out_seeds(config.tracks)
     rows = variants(config)
     jobs = [(s, v) for s in range(config.seeds) for v in rows]
-    results: dict[str, list[dict]] = {v.name: [] for v in rows}
+    improve = study_dagger(root) if config.dagger else None
     settings = {"study": "fusion", "root": str(root.absolute()), **asdict(config)}
+    settings["dagger_settings"] = improve.settings if improve else None
+    settings["dagger_from"] = improve.source if improve else None  # informative: not compared
     earlier = check_study_folder(out, settings)
     write_json(out / "config.json", settings)
     # study_eval.json files written before they recorded max_steps were driven with the
     # earlier config's: read so, an unchanged study does not drive every run again.
     legacy = {"max_steps": earlier.get("max_steps")}
+    shifts = shift_variants(config.shift)
+    evaluations: dict[tuple[int, str], dict] = {}
+
+    def write(phase: str) -> dict:
+        results: dict[str, list[dict]] = {v.name: [] for v in rows}
+        for (seed, name), evaluation in evaluations.items():
+            results[name].append(study_row(seed, evaluation, shifts, legacy))
+        for per_seed in results.values():
+            per_seed.sort(key=lambda r: r["seed"])
+        done = len(evaluations) if phase == "clean" else shifted
+        state = {"phase": phase, "runs_done": done, "runs": len(jobs)}
+        state["complete"] = done == len(jobs) and (phase == "shifts" or not shifts)
+        dagger_info = {"settings": improve.settings, "source": improve.source} if improve else None
+        summary = summarise_study(results, config, rows, dagger=dagger_info, progress=state)
+        _write_study(out, summary)
+        return summary
+
+    # First every run's training, DAgger and clean evaluation; then the shifted drives.
+    shifted = 0
+    summary: dict = {}
     for seed, variant in tqdm(jobs, desc="fusion study", unit="run", disable=not progress):
         run = out / f"seed_{seed}" / variant.folder
         if (run / "config.json").is_file():  # started in an earlier sitting: as this study trains?
@@ -229,113 +293,46 @@ def study_fusion(
                 **options,
             )
             fit(train, run, resume=True, progress=False)
-        row = _evaluated(run, reader, test, seeds, config, legacy)
-        results[variant.name].append({"seed": seed, **row})
-    summary = summarise_study(results, config, rows)
-    write_json(out / STUDY_FILE, summary)
-    mse_reward_scatter(out / SCATTER_FILE, summary["mse_vs_reward"])
-    table = study_markdown(summary)
-    atomic_write(out / "study.md", lambda tmp: tmp.write_text(table))  # never half a table
+        driver = run
+        if improve is not None:
+            driver = run / DAGGER_DIR
+            dagger_config = improve.config(seed, config.workers)
+            if not _dagger_complete(driver, dagger_config):
+                # Resumes a killed DAgger run from its last round; an evaluation kept beside
+                # it was of other weights.
+                (run / EVAL_FILE).unlink(missing_ok=True)
+                dagger(run, driver, dagger_config, progress=False)
+        evaluations[(seed, variant.name)] = evaluated(run, driver, reader, test, config, (), legacy)
+        summary = write("clean")
+    if shifts:
+        bar = tqdm(jobs, desc="fusion study, shifts", unit="run", disable=not progress)
+        for seed, variant in bar:
+            run = out / f"seed_{seed}" / variant.folder
+            driver = run / DAGGER_DIR if improve is not None else run
+            evaluation = evaluated(run, driver, reader, test, config, shifts, legacy)
+            evaluations[(seed, variant.name)] = evaluation
+            shifted += 1
+            summary = write("shifts")
     return summary
 
 
-def _evaluated(
-    run: Path, reader, test, seeds, config: FusionStudyConfig, legacy: dict | None = None
-) -> dict:
-    """A run's offline MSE and closed-loop summary, computed once and kept beside it; the
-    closed loop is driven again when the study's tracks or step limit differ from the ones
-    it was driven with (the offline MSE does not depend on them and is kept)."""
-    cache = run / EVAL_FILE
-    kept = read_json(cache, "a study evaluation") if cache.is_file() else {}
-    driven = {**(legacy or {}), **kept}
-    if kept and all(driven.get(k) == getattr(config, k) for k in EVAL_SETTINGS):
-        return kept
-    offline = {"mean": kept["mse"]} if "mse" in kept else evaluate_run(run, reader, test)
-    drives = evaluate_closed_loop(
-        policy_for(run),
-        seeds,
-        config.max_steps,
-        config.workers,
-        progress=False,
-        camera=reader.dataset_info.camera,
-        frame_size=reader.dataset_info.width,
-    )
-    closed = summarise(drives)
-    row = {
-        "mse": offline["mean"],
-        "reward": closed["reward"],
-        "lap_fraction": closed["lap_fraction"],
-        "laps_finished": closed["laps_finished"],
-        "tracks": closed["tracks"],
-        "max_steps": config.max_steps,
-    }
-    write_json(cache, row)
-    return row
+def _dagger_complete(folder: Path, config: DaggerConfig) -> bool:
+    """Whether ``folder`` holds a finished DAgger run of ``config`` (every round in its
+    dagger.json; one of other settings is refused, in one line, as DAgger refuses it)."""
+    path = folder / "dagger.json"
+    if not path.is_file():
+        return False
+    state = read_json(path, "DAgger progress")
+    check_resume(path, state.get("config", {}), config.to_dict(), DAGGER_RESUME)
+    finished = len(state.get("rounds", [])) == config.rounds + 1
+    return finished and (folder / "weights.safetensors").is_file()
 
 
-def summarise_study(
-    results: dict[str, list[dict]],
-    config: FusionStudyConfig,
-    rows: list[Variant] | None = None,
-) -> dict:
-    """Per variant: the seeds' rows, mean and t interval per metric, paired difference to
-    Model1 (same seeds). ``bounds``: for each fusion studied with both the true gaze map and
-    an attention net's map, the paired difference true gaze − net (how much the perfect map
-    would add: the attention model's share of the gap)."""
-    base = {r["seed"]: r for r in results[BASELINE]}
-    table = {}
-    for name, per_seed in results.items():
-        entry = {"per_seed": per_seed}
-        for key in METRICS:
-            entry[key] = t_interval(np.array([r[key] for r in per_seed], float)).as_dict()
-        if name != BASELINE:
-            entry["minus_model1"] = _paired(per_seed, base)
-        table[name] = entry
-    bounds = {}
-    for bound in rows or []:
-        if bound.options.get("input") != "gaze" or bound.options["fusion"] in TRAINING_ONLY_FUSIONS:
-            continue
-        for net in rows:
-            same_fusion = net.options.get("fusion") == bound.options["fusion"]
-            if same_fusion and net.options["input"] in MAP_RUNS:
-                net_rows = {r["seed"]: r for r in results[net.name]}
-                bounds[f"{bound.name} − {net.name}"] = _paired(results[bound.name], net_rows)
-    return {
-        "config": asdict(config),
-        "seeds": config.seeds,
-        "table": table,
-        "bounds": bounds,
-        "mse_vs_reward": mse_vs_reward(results),
-    }
+def _write_study(out: Path, summary: dict) -> None:
+    """study.json, its table study.md (never half a table) and the MSE-against-reward figure."""
+    from gazedrive.report.plots import mse_reward_scatter  # matplotlib: not at CLI start
 
-
-def mse_vs_reward(results: dict[str, list[dict]]) -> dict:
-    """Does offline MSE predict driving? Spearman's ρ of offline MSE with closed-loop mean
-    reward over every run (variant × seed) and its percentile bootstrap interval over runs,
-    with the points themselves (for the scatter figure). A negative ρ: lower MSE, more
-    reward. Resampling runs treats them as independent, which runs of one variant (or one
-    seed) are not quite: the interval is descriptive."""
-    points = [
-        {"variant": name, "seed": r["seed"], "mse": r["mse"], "reward": r["reward"]}
-        for name, per_seed in results.items()
-        for r in per_seed
-    ]
-    rho = spearman_bootstrap(
-        np.array([p["mse"] for p in points], float),
-        np.array([p["reward"] for p in points], float),
-        resamples=RHO_RESAMPLES,
-        seed=RHO_SEED,
-    )
-    return {**rho.as_dict(), "variants": len(results), "points": points}
-
-
-def _paired(rows: list[dict], reference: dict[int, dict]) -> dict:
-    """Per metric, the t interval of the per-seed differences rows − reference."""
-    pairs = [(r, reference[r["seed"]]) for r in rows if r["seed"] in reference]
-    return {
-        key: paired_difference(
-            np.array([a[key] for a, _ in pairs], float),
-            np.array([b[key] for _, b in pairs], float),
-        ).as_dict()
-        for key in METRICS
-    }
+    write_json(out / STUDY_FILE, summary)
+    mse_reward_scatter(out / SCATTER_FILE, summary["mse_vs_reward"])
+    table = study_markdown(summary)
+    atomic_write(out / "study.md", lambda tmp: tmp.write_text(table))

@@ -17,9 +17,20 @@ from gazedrive.models.run_info import CONFIG_FILE
 # records its own and is redone when they differ) and the worker count. Named as what must
 # match, not what may change, so a setting added or dropped later does not lock old studies.
 TRAINING_SETTINGS = ("epochs", "batch_size", "speed_input")
-MUST_MATCH = ("root", *TRAINING_SETTINGS)
+# With --dagger every run is DAgger'd too, with the settings the study read from RUN_DIR: a
+# study folder is one with DAgger or one without, and its DAgger runs all ran alike.
+DAGGER_SETTINGS = ("dagger", "dagger_settings")
+MUST_MATCH = ("root", *TRAINING_SETTINGS, *DAGGER_SETTINGS)
+# What a study saved before a setting existed ran with.
+BEFORE = {"dagger": False, "dagger_settings": None}
 # As `gazedrive study fusion` takes them (FusionStudyConfig's fields; this module is below it).
-OPTION_NAMES = {"root": "RUN_DIR", "epochs": "--epochs", "batch_size": "--batch-size"}
+OPTION_NAMES = {
+    "root": "RUN_DIR",
+    "epochs": "--epochs",
+    "batch_size": "--batch-size",
+    "dagger": "--dagger",
+    "dagger_settings": "the DAgger settings read from RUN_DIR",
+}
 STUDY_RESUME = ResumeRule("fusion study", must_match=MUST_MATCH, option_names=OPTION_NAMES)
 # Each run the study kept must have been trained as the study trains.
 TRAINED_RUN = ResumeRule(
@@ -45,7 +56,9 @@ def check_study_folder(out: Path, settings: dict) -> dict:
     # A study saved before its root was stored absolute holds the name it was given,
     # relative to the working directory (as train.config.absolute_paths reads such names).
     same_root = os.path.realpath(saved.get("root", "")) == os.path.realpath(settings["root"])
-    before = {**saved, "root": settings["root"] if same_root else saved.get("root")}
+    before = {**BEFORE, **saved, "root": settings["root"] if same_root else saved.get("root")}
+    if before["dagger"] != settings["dagger"]:  # DAgger on → off (or back): that one change says it
+        before["dagger_settings"] = settings["dagger_settings"]
     check_resume(path, before, settings, STUDY_RESUME)
     return saved
 
