@@ -21,6 +21,8 @@ from gazedrive.errors import GazedriveError
 from gazedrive.eval.closed_loop import evaluate_closed_loop, held_out_seeds
 from gazedrive.eval.offline import evaluate_run
 from gazedrive.io import write_json
+from gazedrive.report.document import Document
+from gazedrive.report.run_sections import study_section
 from gazedrive.report.study_table import study_markdown
 from gazedrive.reproduce.scales import SCALES
 from gazedrive.study.dagger_settings import study_dagger
@@ -304,7 +306,7 @@ def test_holm_corrects_every_call_of_the_table_and_the_header_says_how_many():
     assert f"(not distinguishable after Holm (p={channel['p_holm']:.2g}))" in text
 
 
-def test_the_reward_over_drives_and_the_shift_rows_of_the_table():
+def test_the_reward_over_drives_and_the_shift_rows_of_the_table(tmp_path):
     config = FusionStudyConfig(seeds=2, fusions=("floor",), shift=("blur",))
     rewards = {
         "Model1": [[500.0, 520.0, 100.0], [600.0, 640.0, 900.0]],
@@ -326,6 +328,24 @@ def test_the_reward_over_drives_and_the_shift_rows_of_the_table():
     assert blur["drop_per_drive"]["reward"]["n"] == 6
     assert blur["reward"]["mean"] == pytest.approx(np.mean(pooled * 0.5))
     assert "| floor (RoadSal) |" in text.split("Under the shift blur")[1]
+    # The report's study section carries the same tables.
+    root = tmp_path / "repro"
+    write_json(root / "study" / "study.json", summary)
+    (tmp_path / "figures").mkdir()
+    doc = Document("t")
+    study_section(doc, root, tmp_path / "figures")
+    report = doc.markdown(tmp_path)
+    assert "Under the shift blur" in report and "(6 drives)" in report
+    # A study.json written before all this (no Holm, per-track rewards, shifts or progress)
+    # still renders, with each call made on its own as it was.
+    old = {k: v for k, v in summary.items() if k not in ("holm", "shifts", "progress", "dagger")}
+    for entry in old["table"].values():
+        del entry["reward_tracks"]
+        for diff in entry.get("minus_model1", {}).values():
+            diff.pop("p"), diff.pop("p_holm", None)  # 2 seeds: no call, so no p_holm
+    text = study_markdown(old)
+    assert "no DAgger" in text and "no correction for multiple comparisons" in text
+    assert "| — |" in text and "Holm" not in text and "Under the shift" not in text
     # A partial study (one run done) says so, and leaves the variants it has not run out.
     partial = summarise_study(
         {"Model1": made_up(rewards)["Model1"][:1], "floor (RoadSal)": []},

@@ -16,6 +16,9 @@ examples:
   gazedrive study fusion runs/repro --maps roadsal gaze          # + the perfect-gaze bound
   gazedrive study fusion runs/repro --out runs/repro/study       # after a kill: resumes
   gazedrive study fusion runs/repro --out runs/repro/study --tracks 50  # redrives, no training
+  gazedrive study fusion runs/repro --out runs/d --dagger --fusions multiply --seeds 3
+  gazedrive study fusion runs/repro --dagger --tracks 100 --shift all --seeds 5
+  gazedrive study fusion runs/repro --out runs/d --dagger --tracks 100 --shift blur colors+noise
 
 Trains Model1 and one driver per fusion variant (multiply = the paper's Model2 with
 --maps roadsal, floor, channel, two-stream with each of --maps: the reproduction's RoadSal
@@ -24,10 +27,27 @@ the true state: the perfect-gaze upper bound; coverage-loss, gaze-dropout and ga
 the true gaze maps, used in training only) on
 RUN_DIR/data, over the same seeds and data order; evaluates each offline (eq. 6 on the test
 episodes) and in closed loop on the held-out tracks; writes OUT/study.json and the table
-OUT/study.md: mean and 95 % t interval over seeds, and the paired difference to Model1.
-`gazedrive report RUN_DIR` includes the table when OUT is RUN_DIR/study.
-A rerun of OUT may add rows and seeds or change --tracks / --max-steps / --workers; other
-training settings (--epochs, --batch-size, --no-speed-input, RUN_DIR) are refused.
+OUT/study.md: mean and 95 % t interval over seeds, CarRacing's mean ± std over every drive,
+and the paired difference to Model1, called better or worse by its paired t p-value
+Holm–Bonferroni-corrected over every comparison of the table.
+
+--dagger improves every run after training with DAgger as the reproduction's driving
+section runs it (RUN_DIR/runs/seed_0/model1_dagger/dagger.json's settings, else those of
+RUN_DIR/reproduce.json's scale, else DAgger's defaults; the training seed picks the DAgger
+tracks, so the variants of one seed drive the same ones), in OUT/seed_<s>/<variant>/dagger/,
+and evaluates the DAgger'd driver. It costs a DAgger run per training run: each round
+drives its tracks and fine-tunes on the whole aggregated data (at the default scale 3
+rounds × 6 drives of ≤ 1000 steps, and fine-tuning passes over up to 2.5× the frames the
+3 training epochs pass over). --seeds ≤ 40 with it (DAgger's seed range).
+
+--shift drives every run again on the same held-out tracks under each visual shift
+(gazedrive.sim.shifts; no retraining) after every run's clean evaluation: reward and laps
+under each, the drop from clean paired by seed and track, and each variant − Model1 under
+it. study.md is rewritten after every run (a partial table says how many runs it holds).
+`gazedrive report RUN_DIR` includes the tables when OUT is RUN_DIR/study.
+A rerun of OUT may add rows, seeds and shifts or change --tracks / --max-steps / --workers;
+other training settings (--epochs, --batch-size, --no-speed-input, --dagger on or off,
+RUN_DIR) are refused.
 """
 
 

@@ -16,8 +16,12 @@ from gazedrive.report.document import Document
 from gazedrive.report.study_table import (
     BOUND_HEADER,
     HEADER,
+    SHIFT_HEADER,
     bound_rows,
     correlation_line,
+    progress_text,
+    shift_caption,
+    shift_rows,
     study_caption,
     study_rows,
 )
@@ -156,6 +160,9 @@ def study_section(doc: Document, root: Path, figures: Path) -> None:
         summary = read_json(path, "the fusion study")
         doc.heading("How attention enters the driver: the fusion study")
         doc.paragraph(study_caption(summary))
+        partial = progress_text(summary)
+        if partial:  # a study still running, or stopped: the table holds the runs done
+            doc.paragraph(partial)
         doc.table(HEADER, study_rows(summary))
         bounds = bound_rows(summary)
         if bounds:
@@ -165,6 +172,9 @@ def study_section(doc: Document, root: Path, figures: Path) -> None:
                 "what a perfect attention model would add."
             )
             doc.table(BOUND_HEADER, bounds)
+        for name in summary.get("shifts", {}):  # under each visual shift (--shift)
+            doc.paragraph(shift_caption(summary, name))
+            doc.table(SHIFT_HEADER, shift_rows(summary, name))
         line = correlation_line(summary)
         if line:
             doc.paragraph(line)

@@ -24,10 +24,10 @@ def verdict(diff: dict, lower_is_better: bool) -> str:
     study written before it had one, by whether its interval excludes 0."""
     if diff["n"] < 3:
         return "not distinguishable"
-    direction = "better" if (diff["mean"] < 0) == lower_is_better else "worse"
     if "p_holm" in diff:
         p = p_text(diff["p_holm"])
         if diff["p_holm"] < ALPHA:
+            direction = "better" if (diff["mean"] < 0) == lower_is_better else "worse"
             return f"{direction} (Holm {p})"
         return f"not distinguishable after Holm ({p})"
     if diff["low"] <= 0 <= diff["high"]:
