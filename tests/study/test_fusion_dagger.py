@@ -162,9 +162,21 @@ def test_shifts_add_rows_keep_the_clean_numbers_and_drop_by_track(reproduction, 
     out, _, summary = dagger_study
     weights = [out / "seed_0" / n / d / "weights.safetensors" for n in RUNS for d in ("", "dagger")]
     stamps = [w.stat().st_mtime_ns for w in weights]
+    # Model1's study_eval.json as written before it kept its drives: read as it is by a
+    # study without shifts (no per-track column for it), driven again clean with the shift.
+    kept_file = out / "seed_0" / "model1" / "study_eval.json"
+    full = json.loads(kept_file.read_text())
+    write_json(kept_file, {k: v for k, v in full.items() if k not in ("drives", "shifts")})
+    stamp = kept_file.stat().st_mtime_ns
+    older = study_fusion(reproduction, out, FusionStudyConfig(**TINY, dagger=True), progress=False)
+    assert (
+        kept_file.stat().st_mtime_ns == stamp and older["table"]["Model1"]["reward_tracks"] is None
+    )
+    assert older["table"]["Model1"]["reward"] == summary["table"]["Model1"]["reward"]
     shifted = study_fusion(
         reproduction, out, FusionStudyConfig(**TINY, dagger=True, shift=("blur",)), progress=False
     )
+    assert json.loads(kept_file.read_text())["drives"] == full["drives"]
     for name, entry in summary["table"].items():  # the clean numbers as they were
         again = shifted["table"][name]
         assert [
@@ -190,7 +202,7 @@ def test_shifts_add_rows_keep_the_clean_numbers_and_drop_by_track(reproduction, 
 
 def test_a_killed_dagger_study_resumes_to_the_same_table(reproduction, dagger_study):
     out, config, summary = dagger_study
-    run = out / "seed_0" / "multiply_roadsal"
+    run = out / "seed_0" / "model1"
     (run / "study_eval.json").unlink()
     # Killed while driving DAgger round 1: dagger.json has round 0 only, no round_01 run.
     state_file = run / "dagger" / "dagger.json"

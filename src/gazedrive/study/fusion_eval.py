@@ -12,7 +12,10 @@ again), and under ``shifts`` the same per visual shift it was driven under::
 Every drive in it is of the closed-loop sizes it records (tracks, max_steps): a study with
 other sizes drives the run again, clean and shifted (the offline MSE does not depend on
 them and is kept); a study with more shifts drives only the shifts the file lacks. The
-drives still to do are queued on one pool (:func:`gazedrive.sim.lockstep.run_jobs`).
+drives still to do are queued on one pool (:func:`gazedrive.sim.lockstep.run_jobs`): the
+shifts together, and with the clean drives where those are to do as well (a file of
+other sizes, or one written before it kept its drives, which a clean-only study reads as
+it is).
 """
 
 from __future__ import annotations
@@ -52,9 +55,11 @@ def evaluated(
         kept = {}
     driven = {**(legacy or {}), **kept}
     same_sizes = all(driven.get(k) == getattr(config, k) for k in EVAL_SETTINGS)
-    clean = bool(kept) and same_sizes and "drives" in kept
-    done = kept.get("shifts", {}) if clean else {}
+    done = kept.get("shifts", {}) if kept and same_sizes else {}
     todo = [v for v in shifts if variant_name(v) not in done]
+    # A file written before the drives were kept still gives the clean numbers (its table
+    # has no per-track columns); the drops from clean need them: driven again with the shifts.
+    clean = bool(kept) and same_sizes and ("drives" in kept or not todo)
     if clean and not todo:
         return kept
     seeds = held_out_seeds(config.tracks)
