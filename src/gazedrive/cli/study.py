@@ -38,7 +38,9 @@ tracks, so the variants of one seed drive the same ones), in OUT/seed_<s>/<varia
 and evaluates the DAgger'd driver. It costs a DAgger run per training run: each round
 drives its tracks and fine-tunes on the whole aggregated data (at the default scale 3
 rounds × 6 drives of ≤ 1000 steps, and fine-tuning passes over up to 2.5× the frames the
-3 training epochs pass over). --seeds ≤ 40 with it (DAgger's seed range).
+3 training epochs pass over), and the disk for each run's DAgger frames (its dagger/data
+holds the base episodes as hard links, its own drives as files). --seeds ≤ 40 with it
+(DAgger's seed range).
 
 --shift drives every run again on the same held-out tracks under each visual shift
 (gazedrive.sim.shifts; no retraining) after every run's clean evaluation: reward and laps

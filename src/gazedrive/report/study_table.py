@@ -103,6 +103,12 @@ def holm_text(summary: dict) -> str:
             "(each on its own, no correction for multiple comparisons)."
         )
     m = holm["comparisons"]
+    if m == 0:
+        return (
+            f"a difference is called only with ≥ {holm['min_seeds']} seeds, by its two-sided "
+            "paired t p-value Holm–Bonferroni-adjusted over every comparison of these tables: "
+            "none here."
+        )
     return (
         f"a difference is called only with ≥ {holm['min_seeds']} seeds, by its two-sided "
         f"paired t p-value, Holm–Bonferroni-adjusted over the {m} comparison"
@@ -135,7 +141,8 @@ def progress_text(summary: dict) -> str | None:
 def study_caption(summary: dict) -> str:
     cfg = summary["config"]
     return (
-        f"Fusion study: {summary['seeds']} seeds, {cfg['epochs']} epochs, speed input "
+        f"Fusion study: {summary['seeds']} seed{'s' * (summary['seeds'] != 1)}, "
+        f"{cfg['epochs']} epoch{'s' * (cfg['epochs'] != 1)}, speed input "
         f"{'on' if cfg['speed_input'] else 'off'}, {dagger_text(summary)}; offline MSE (eq. 6) "
         f"on the test episodes; closed loop on {cfg['tracks']} held-out tracks × ≤ "
         f"{cfg['max_steps']} steps (reward; laps finished of the tracks). Intervals: 95 % "

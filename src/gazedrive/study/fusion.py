@@ -61,6 +61,7 @@ from gazedrive.study.fusion_summary import (  # noqa: F401 (the study's API, re-
 )
 from gazedrive.study.resume import check_study_folder, check_trained_run
 from gazedrive.train.checkpoint import last_complete_epoch
+from gazedrive.train.dagger import RUN_FILES
 from gazedrive.train.dagger_config import DAGGER_RESUME, DaggerConfig
 
 MAP_SOURCES = ("roadsal", "autotasksal", "salfcn", "gaze")
@@ -324,8 +325,11 @@ def _dagger_complete(folder: Path, config: DaggerConfig) -> bool:
         return False
     state = read_json(path, "DAgger progress")
     check_resume(path, state.get("config", {}), config.to_dict(), DAGGER_RESUME)
-    finished = len(state.get("rounds", [])) == config.rounds + 1
-    return finished and (folder / "weights.safetensors").is_file()
+    if len(state.get("rounds", [])) != config.rounds + 1:
+        return False
+    # Its last round's run copied into the folder whole (a kill mid-copy leaves files out).
+    last = folder / "rounds" / f"round_{config.rounds:02d}"
+    return all((folder / name).is_file() for name in RUN_FILES if (last / name).is_file())
 
 
 def _write_study(out: Path, summary: dict) -> None:
