@@ -36,7 +36,7 @@ TINY = {
     "fusions": (),
     "rows": ("multiply:roadsal",),
     "tracks": 1,
-    "max_steps": 40,
+    "max_steps": 30,
     "workers": 1,
 }
 RUNS = ("model1", "multiply_roadsal")
@@ -121,7 +121,7 @@ def test_every_run_is_daggered_with_the_reproductions_settings_and_evaluated_aft
     [drive] = evaluate_closed_loop(
         policy_for(out / "seed_0" / "model1" / "dagger"),
         held_out_seeds(1),
-        40,
+        TINY["max_steps"],
         progress=False,
         camera=reader.dataset_info.camera,
     )
@@ -374,7 +374,7 @@ def test_a_study_stopped_between_runs_leaves_the_table_of_the_runs_done(reproduc
     # The second run fuses SalFCN's map, which this reproduction never trained: the study
     # stops there, after writing the first run's table.
     rows = ("multiply:salfcn",)
-    config = FusionStudyConfig(**{**TINY, "seeds": 1, "max_steps": 30, "rows": rows})
+    config = FusionStudyConfig(**{**TINY, "seeds": 1, "rows": rows})
     with pytest.raises(GazedriveError, match="no trained salfcn run"):
         study_fusion(reproduction, out, config, progress=False)
     summary = json.loads((out / "study.json").read_text())
