@@ -34,4 +34,8 @@ def tiny_dataset(tmp_path_factory) -> DatasetReader:
     """5 episodes × 150 frames (episode 4 is the test split). Treat as read-only: a test that
     writes gaze, sync or saliency outputs into it writes into ``copy_dataset(tiny_dataset,
     tmp_path / "ds")`` (tests/fixtures/datasets.py) instead."""
-    return make_dataset(tmp_path_factory.mktemp("tiny") / "ds")
+    # The pursuit oracle's drives: 150 calm frames each, on which a one-epoch driver of the
+    # tests learns an action that depends on its inputs. The racing oracle's (the default)
+    # open at full throttle and lock, and a one-epoch driver of the speed tests came out
+    # constant; `reproduce --scale test` and the racing oracle's own tests drive it.
+    return make_dataset(tmp_path_factory.mktemp("tiny") / "ds", oracle_name="pursuit")
