@@ -110,7 +110,7 @@ def closed_loop_section(doc: Document, results: dict, figures: Path) -> None:
                 [
                     name,
                     ci_text(ci["reward"], 1),
-                    over_tracks([x for r in d["per_seed"] for x in r.get("drives") or []]),
+                    over_tracks([x for r in d.get("per_seed", []) for x in r.get("drives") or []]),
                     ci_text(ci["lap_fraction"], 3),
                     ci_text(ci["off_road_fraction"], 3),
                     ci_text(ci["laps_finished"], 2),
