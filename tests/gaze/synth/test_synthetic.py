@@ -185,7 +185,12 @@ def test_gaze_on_hood_frames_lands_on_the_road(tmp_path):
     from fixtures.colors import is_road
     from fixtures.datasets import make_dataset
 
-    reader = make_dataset(tmp_path / "hood", episodes=1, max_steps=200, camera="hood")
+    # The pursuit oracle's drive, as the tolerance below was set on: at the racing oracle's
+    # speeds the 1–2 s headway puts more fixations at the far end of the visible road, where
+    # the road is a pixel or two wide, and 75 % of samples land within a pixel of it.
+    reader = make_dataset(
+        tmp_path / "hood", episodes=1, max_steps=200, camera="hood", oracle_name="pursuit"
+    )
     camera = camera_for(reader.dataset_info)
     stream, _ = synthesize(
         reader.load_table(0), reader.load_track(0), reader.load_meta(0), camera, CONFIG, episode=0
