@@ -212,3 +212,22 @@ def test_the_oracle_drives_without_drawing_frames_and_scores_the_same():
         results[looks] = group.close()
     assert results[False] == results[True]
     assert all(r["steps"] == 300 and r["lap_fraction"] > 0.2 for r in results[False])
+
+
+def test_a_policy_driving_alone_never_builds_the_oracle():
+    # The racing oracle's line costs ~0.4 s a track: built only for drives that ask it (the
+    # oracle's own, a β-mixture, a recorded DAgger drive), never for evaluation's drives.
+    from gazedrive.sim.drive import Drive
+
+    alone = Drive(DriveSpec(seed=3, max_steps=5), "hood", 32, None, oracle_name="racing")
+    mixed = Drive(DriveSpec(seed=3, max_steps=5, beta=0.5), "hood", 32, None, oracle_name="racing")
+    try:
+        for _ in range(5):
+            alone.step(np.array([0.0, 0.5, 0.0], np.float32))
+            mixed.step(np.array([0.0, 0.5, 0.0], np.float32))
+        assert alone._oracle is None and mixed._oracle is not None
+    finally:
+        alone.env.close()
+        mixed.env.close()
+    with pytest.raises(ValueError, match="oracle 'racing' has no parameter"):
+        Drive(DriveSpec(seed=3, max_steps=5), "hood", 32, {"horizon": 1.0}, oracle_name="racing")

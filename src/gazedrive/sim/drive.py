@@ -21,7 +21,7 @@ from gazedrive.data.writer import write_episode
 from gazedrive.sim.cameras import make_camera
 from gazedrive.sim.env import FPS, ROAD_HALF_WIDTH
 from gazedrive.sim.gym_env import CarRacingCameraEnv, camera_env
-from gazedrive.sim.oracles import DEFAULT_ORACLE, make_oracle
+from gazedrive.sim.oracles import DEFAULT_ORACLE, Oracle, make_oracle, oracle_params
 from gazedrive.sim.recorder import EpisodeRecorder
 from gazedrive.sim.shifts import shift_names
 
@@ -140,6 +140,7 @@ class Drive:
         make_env: EnvFactory | None = None,
         oracle_name: str = DEFAULT_ORACLE,
     ) -> None:
+        oracle_params(oracle_name, oracle)  # a bad name or parameter fails here, not mid-drive
         self.spec, self.camera, self.frame_size = spec, camera, frame_size
         self.env = (make_env or camera_env)(
             camera=camera, frame_size=frame_size, max_steps=spec.max_steps
@@ -151,11 +152,21 @@ class Drive:
         self._see(*self.env.reset(seed=spec.seed))
         self.track = self.base.track
         self.score = Score(self.track[:, 2:4])
-        self.oracle = make_oracle(self.track, oracle_name, oracle)
+        # Built on first use: a policy driving alone never asks it, and the racing oracle's
+        # line costs ~0.4 s a track to build (most of a short drive).
+        self._oracle_choice: tuple[str, dict] = (oracle_name, oracle)
+        self._oracle: Oracle | None = None
         self.rng = np.random.default_rng([spec.mix_seed, spec.seed, 2])
         self.recorder = EpisodeRecorder() if spec.record_to else None
         self.oracle_steps = 0
         self.lap = self.done = False
+
+    @property
+    def oracle(self) -> Oracle:
+        """The expert for this track (labels, β's executed actions, the oracle's own drive)."""
+        if self._oracle is None:
+            self._oracle = make_oracle(self.track, *self._oracle_choice)
+        return self._oracle
 
     def _see(self, observation: dict, info: dict) -> None:
         """The env's observation of the current state, and what the policy is shown of it."""
