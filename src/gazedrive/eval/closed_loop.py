@@ -35,6 +35,7 @@ __all__ = [
     "OraclePolicy",
     "distance_to_centre_line",
     "drive",
+    "drive_specs",
     "evaluate_closed_loop",
     "held_out_seeds",
     "summarise",
@@ -59,6 +60,14 @@ class OraclePolicy:
 
     def act(self, frame: np.ndarray, speed: float) -> np.ndarray:
         return self.oracle.act(self.sim.car_state()).action
+
+
+def drive_specs(
+    seeds: Sequence[int], max_steps: int, shift: tuple[str, ...] = ()
+) -> list[DriveSpec]:
+    """One unrecorded drive per track seed, ≤ ``max_steps``, under the visual ``shift``: the
+    drives every closed-loop evaluation (evaluate, the fusion study) queues."""
+    return [DriveSpec(seed=int(s), max_steps=max_steps, shift=tuple(shift)) for s in seeds]
 
 
 def drive(
@@ -117,7 +126,7 @@ def evaluate_closed_loop(
     address or local) drives the groups on a Ray cluster instead of ``workers`` processes.
     ``oracle_name``/``oracle`` (params) pick the expert that drives the None row
     (:func:`gazedrive.sim.oracles.make_oracle`; the dataset's: ``dataset_oracle``)."""
-    specs = [DriveSpec(seed=int(s), max_steps=max_steps, shift=tuple(shift)) for s in seeds]
+    specs = drive_specs(seeds, max_steps, shift)
     return run_groups(
         specs,
         make_policy,

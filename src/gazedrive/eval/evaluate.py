@@ -28,13 +28,12 @@ from gazedrive.data.reproduction import require_reproduction
 from gazedrive.data.salmaps import SalmapsReader
 from gazedrive.errors import GazedriveError
 from gazedrive.eval import saliency_eval
-from gazedrive.eval.closed_loop import held_out_seeds
+from gazedrive.eval.closed_loop import drive_specs, held_out_seeds
 from gazedrive.eval.offline import ACTIONS, evaluate_run
 from gazedrive.eval.stats import bootstrap_ci, paired_difference
 from gazedrive.io import atomic_path, write_json
 from gazedrive.models.pipeline import Pipeline
 from gazedrive.parallel import require_ray, workers_field
-from gazedrive.sim.drive import DriveSpec
 from gazedrive.sim.lockstep import Job, run_jobs
 from gazedrive.sim.oracles import dataset_oracle
 from gazedrive.sim.shifts import SHIFTS, shift_variants, variant_name
@@ -214,13 +213,13 @@ def closed_loop(
     }
     # Every (driver, seed) and the oracle in one pool: the workers stay busy across drivers.
     keys: list[tuple[str, int | None]] = [("Oracle", None)]
-    jobs: list[Job] = [(_specs(seeds, steps), None)]
+    jobs: list[Job] = [(drive_specs(seeds, steps), None)]
     for name, folder in {**DRIVERS, **DRIVING}.items():
         tracks = seeds[: config.driving_tracks if name in DRIVING else config.closed_loop_tracks]
         for seed, r in sorted(runs.items()):
             if folder in r:
                 keys.append((name, seed))
-                jobs.append((_specs(tracks, steps), policy_for(r[folder], config.backend)))
+                jobs.append((drive_specs(tracks, steps), policy_for(r[folder], config.backend)))
     # The same drivers on the same tracks under each shift, queued in the same pool.
     variants = shift_variants(config.shift)
     shifted: list[tuple[str, str, int]] = []
@@ -228,7 +227,7 @@ def closed_loop(
     for variant in variants:
         for (name, seed), (specs, make_policy) in drivers:
             shifted.append((variant_name(variant), name, seed))
-            jobs.append((_specs([s.seed for s in specs], steps, variant), make_policy))
+            jobs.append((drive_specs([s.seed for s in specs], steps, variant), make_policy))
     oracle_name, oracle_params = dataset_oracle(collect)
     results = run_jobs(
         jobs,
@@ -318,10 +317,6 @@ def _shift_section(
                 ).as_dict(),
             }
     return section
-
-
-def _specs(seeds: list[int], steps: int, shift: tuple[str, ...] = ()) -> list[DriveSpec]:
-    return [DriveSpec(seed=int(s), max_steps=steps, shift=shift) for s in seeds]
 
 
 def _mean(drives: list[dict]) -> dict:

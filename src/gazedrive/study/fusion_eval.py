@@ -22,10 +22,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from gazedrive.eval.closed_loop import held_out_seeds, summarise
+from gazedrive.eval.closed_loop import drive_specs, held_out_seeds, summarise
 from gazedrive.eval.offline import evaluate_run
 from gazedrive.io import read_json, write_json
-from gazedrive.sim.drive import DriveSpec
 from gazedrive.sim.lockstep import run_jobs
 from gazedrive.sim.shifts import variant_name
 from gazedrive.train.policy import policy_for
@@ -64,8 +63,8 @@ def evaluated(
         return kept
     seeds = held_out_seeds(config.tracks)
     make_policy = policy_for(driver)
-    jobs = [] if clean else [(_specs(seeds, config.max_steps), make_policy)]
-    jobs += [(_specs(seeds, config.max_steps, v), make_policy) for v in todo]
+    jobs = [] if clean else [(drive_specs(seeds, config.max_steps), make_policy)]
+    jobs += [(drive_specs(seeds, config.max_steps, v), make_policy) for v in todo]
     info = reader.dataset_info
     results = run_jobs(
         jobs, info.camera, info.width, config.workers, progress=False, desc="study closed loop"
@@ -126,7 +125,3 @@ def _per_track(evaluation: dict) -> dict:
 def _closed(drives: list[dict]) -> dict:
     closed = summarise(drives)
     return {k: closed[k] for k in CLOSED_KEYS}
-
-
-def _specs(seeds: list[int], steps: int, shift: tuple[str, ...] = ()) -> list[DriveSpec]:
-    return [DriveSpec(seed=int(s), max_steps=steps, shift=tuple(shift)) for s in seeds]
