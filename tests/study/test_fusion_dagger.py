@@ -371,13 +371,65 @@ def test_the_reward_over_drives_and_the_shift_rows_of_the_table(tmp_path):
 
 def test_a_study_stopped_between_runs_leaves_the_table_of_the_runs_done(reproduction, tmp_path):
     out = tmp_path / "study"
-    # The second run fuses SalFCN's map, which this reproduction never trained: the study
-    # stops there, after writing the first run's table.
+    # Runs go variant by variant: Model1 over both seeds, then the row that fuses SalFCN's
+    # map, which this reproduction never trained: the study stops there, after writing the
+    # table of Model1's two seeds.
     rows = ("multiply:salfcn",)
-    config = FusionStudyConfig(**{**TINY, "seeds": 1, "rows": rows})
+    config = FusionStudyConfig(**{**TINY, "seeds": 2, "rows": rows})
     with pytest.raises(GazedriveError, match="no trained salfcn run"):
         study_fusion(reproduction, out, config, progress=False)
     summary = json.loads((out / "study.json").read_text())
     assert list(summary["table"]) == ["Model1"]
-    assert summary["progress"] == {"phase": "clean", "runs_done": 1, "runs": 2, "complete": False}
-    assert "Partial: 1 of 2 runs trained and driven clean so far" in (out / "study.md").read_text()
+    assert [r["seed"] for r in summary["table"]["Model1"]["per_seed"]] == [0, 1]
+    assert summary["progress"] == {"phase": "clean", "runs_done": 2, "runs": 4, "complete": False}
+    assert "Partial: 2 of 4 runs trained and driven clean so far" in (out / "study.md").read_text()
+    assert not (out / "seed_0" / "multiply_salfcn" / "weights.safetensors").exists()
+
+
+def test_shifts_on_the_first_tracks_pair_with_those_tracks_clean_drives(
+    reproduction, dagger_study, tmp_path
+):
+    source, _, _ = dagger_study
+    out = tmp_path / "study"
+    shutil.copytree(source, out, symlinks=True)
+    base = {**TINY, "dagger": True, "tracks": 2, "shift": ("blur",)}
+    summary = study_fusion(
+        reproduction, out, FusionStudyConfig(**base, shift_tracks=1), progress=False
+    )
+    kept_file = out / "seed_0" / "model1" / "study_eval.json"
+    kept = json.loads(kept_file.read_text())
+    first = held_out_seeds(2)[0]
+    assert [d["seed"] for d in kept["drives"]] == held_out_seeds(2)
+    assert [d["seed"] for d in kept["shifts"]["blur"]["drives"]] == [first]
+    assert kept["shifts"]["blur"]["tracks"] == 1
+    clean = kept["drives"][0]["reward"]
+    under = kept["shifts"]["blur"]["drives"][0]["reward"]
+    # The shifted drive is the one a lone drive of that track under blur gives.
+    alone = evaluate_closed_loop(
+        policy_for(out / "seed_0" / "model1" / "dagger"),
+        [first],
+        max_steps=TINY["max_steps"],
+        progress=False,
+        camera=DatasetReader(reproduction / "data").dataset_info.camera,
+        frame_size=DatasetReader(reproduction / "data").dataset_info.width,
+        shift=("blur",),
+    )
+    assert alone[0]["reward"] == under
+    entry = summary["shifts"]["blur"]["variants"]["Model1"]
+    assert entry["drop_per_drive"]["reward"]["n"] == 1
+    assert entry["drop_per_drive"]["reward"]["mean"] == pytest.approx(clean - under)
+    # The per-seed drop is against the clean drive of that track, not of both.
+    assert entry["drop"]["reward"]["mean"] == pytest.approx(clean - under)
+    assert "the first 1 of the 2 held-out tracks" in (out / "study.md").read_text()
+    # All tracks again: the shift is driven again on both, the clean drives are kept.
+    again = study_fusion(reproduction, out, FusionStudyConfig(**base), progress=False)
+    rekept = json.loads(kept_file.read_text())
+    assert rekept["drives"] == kept["drives"]
+    assert [d["seed"] for d in rekept["shifts"]["blur"]["drives"]] == held_out_seeds(2)
+    assert rekept["shifts"]["blur"]["drives"][0]["reward"] == under
+    assert again["shifts"]["blur"]["variants"]["Model1"]["drop_per_drive"]["reward"]["n"] == 2
+
+
+def test_shift_tracks_beyond_the_tracks_are_refused_in_one_line():
+    with pytest.raises(ValueError, match="shift_tracks must be between 0"):
+        FusionStudyConfig(tracks=20, shift_tracks=21)

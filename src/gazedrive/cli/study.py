@@ -19,6 +19,7 @@ examples:
   gazedrive study fusion runs/repro --out runs/d --dagger --fusions multiply --seeds 3
   gazedrive study fusion runs/repro --dagger --tracks 100 --shift all --seeds 5
   gazedrive study fusion runs/repro --out runs/d --dagger --tracks 100 --shift blur colors+noise
+  gazedrive study fusion runs/repro --dagger --tracks 100 --shift all --shift-tracks 20
 
 Trains Model1 and one driver per fusion variant (multiply = the paper's Model2 with
 --maps roadsal, floor, channel, two-stream with each of --maps: the reproduction's RoadSal
@@ -45,11 +46,14 @@ holds the base episodes as hard links, its own drives as files). --seeds ≤ 40 
 --shift drives every run again on the same held-out tracks under each visual shift
 (gazedrive.sim.shifts; no retraining) after every run's clean evaluation: reward and laps
 under each, the drop from clean paired by seed and track, and each variant − Model1 under
-it. study.md is rewritten after every run (a partial table says how many runs it holds).
+it. Each shift costs as many drives as the clean evaluation; --shift-tracks N drives the
+shifts on the first N of the --tracks only (paired with those tracks' clean drives).
+Runs go variant by variant (Model1 over every seed first), so a partial table compares
+whole variants. study.md is rewritten after every run (a partial table says how many runs it holds).
 `gazedrive report RUN_DIR` includes the tables when OUT is RUN_DIR/study.
-A rerun of OUT may add rows, seeds and shifts or change --tracks / --max-steps / --workers;
-other training settings (--epochs, --batch-size, --no-speed-input, --dagger on or off,
-RUN_DIR) are refused.
+A rerun of OUT may add rows, seeds and shifts or change --tracks / --max-steps /
+--shift-tracks / --workers; other training settings (--epochs, --batch-size,
+--no-speed-input, --dagger on or off, RUN_DIR) are refused.
 """
 
 

@@ -186,10 +186,16 @@ def shift_rows(summary: dict, name: str) -> list[list[str]]:
 
 def shift_caption(summary: dict, name: str) -> str:
     cfg = summary["config"]
+    tracks = cfg.get("shift_tracks") or cfg["tracks"]
+    which = (
+        f"the same {tracks} held-out tracks"
+        if tracks == cfg["tracks"]
+        else f"the first {tracks} of the {cfg['tracks']} held-out tracks, laps of those"
+    )
     return (
-        f"Under the shift {name} (gazedrive.sim.shifts; the same {cfg['tracks']} held-out "
-        "tracks, no retraining): drop = clean − shifted, positive is worse under the shift; "
-        "the reward's paired by seed and track (t over the drives), the laps' by seed."
+        f"Under the shift {name} (gazedrive.sim.shifts; {which}, no retraining): drop = "
+        "clean − shifted on the same tracks, positive is worse under the shift; the reward's "
+        "paired by seed and track (t over the drives), the laps' by seed."
     )
 
 

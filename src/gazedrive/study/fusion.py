@@ -22,14 +22,17 @@ the DAgger tracks, so the variants of one seed drive the same ones) in
 (:mod:`gazedrive.sim.shifts`, no retraining). The numbers, their Holm–Bonferroni correction
 and CarRacing's mean ± std over tracks: :mod:`gazedrive.study.fusion_summary`.
 
-Order of work: first every run's training, DAgger and clean evaluation, writing study.json
+Order of work: first every run's training, DAgger and clean evaluation, variant by variant
+(Model1 over every seed, then the next variant over every seed, ...), writing study.json
 and study.md after each (a partial table that says how many runs it holds), then every
-run's shifted drives, writing after each again: a study stopped after hours leaves a
-readable table. Every run folder, and every run's evaluation (``study_eval.json``:
+run's shifted drives (on the first ``--shift-tracks`` held-out tracks where given), writing
+after each again: a study stopped after hours leaves a readable table, whose finished
+variants are compared with Model1 over all their seeds. Every run folder, and every run's evaluation (``study_eval.json``:
 :mod:`gazedrive.study.fusion_eval`), is kept under ``OUT/``, so a killed study continues
 where it stopped (training and DAgger resume from their last checkpoint or round); a study
 rerun with more rows, seeds or shifts reuses what it already has, and one with other
-closed-loop sizes (--tracks, --max-steps) drives its runs again without retraining them. A
+closed-loop sizes (--tracks, --max-steps; --shift-tracks for the shifted drives) drives its
+runs again without retraining them. A
 rerun that would train differently (--epochs, --batch-size, --no-speed-input, --dagger on
 or off, other DAgger settings in RUN_DIR, another RUN_DIR) is refused: its runs would not
 be the ones it asks for.
@@ -152,6 +155,17 @@ class FusionStudyConfig(StageConfig):
         },
     )
 
+    shift_tracks: int = field(
+        default=0,
+        metadata={
+            "help": "drive each shift on the first N of the --tracks held-out tracks only "
+            "(0: on all of them); the drop from clean pairs them with the same tracks' clean "
+            "drives. A shift costs a clean evaluation's drives: 6 shifts × 100 tracks are 6 "
+            "evaluations more per run",
+            "metavar": "N",
+        },
+    )
+
     def __post_init__(self) -> None:
         # Each fusion and map is checked against its field's choices by StageConfig; here
         # the rows' FUSION:MAP form and that some map is asked for.
@@ -169,6 +183,11 @@ class FusionStudyConfig(StageConfig):
             raise ValueError(f"maps must name at least one of {', '.join(MAP_SOURCES)}")
         object.__setattr__(self, "shift", tuple(self.shift))
         shift_variants(self.shift)  # an unknown name fails here, in one line
+        if not 0 <= self.shift_tracks <= self.tracks:
+            raise ValueError(
+                f"shift_tracks must be between 0 (all of --tracks) and tracks ({self.tracks}), "
+                f"got {self.shift_tracks}"
+            )
         if self.dagger and self.seeds > MAX_SEEDS:
             # DAgger's tracks are 500000 + seed·10000 + ...: seeds 0–39 keep them apart.
             raise ValueError(
@@ -243,7 +262,9 @@ def study_fusion(
     if not test:
         raise GazedriveError(f"{data}: no test episodes to evaluate offline")
     rows = variants(config)
-    jobs = [(s, v) for s in range(config.seeds) for v in rows]
+    # Variant by variant, each over every seed: Model1's seeds come first (the headline's
+    # interval over seeds), and each variant's paired comparison is whole once its seeds are.
+    jobs = [(s, v) for v in rows for s in range(config.seeds)]
     improve = study_dagger(root) if config.dagger else None
     settings = {"study": "fusion", "root": str(root.absolute()), **asdict(config)}
     settings["dagger_settings"] = improve.settings if improve else None

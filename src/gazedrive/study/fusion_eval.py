@@ -11,11 +11,12 @@ again), and under ``shifts`` the same per visual shift it was driven under::
 
 Every drive in it is of the closed-loop sizes it records (tracks, max_steps): a study with
 other sizes drives the run again, clean and shifted (the offline MSE does not depend on
-them and is kept); a study with more shifts drives only the shifts the file lacks. The
-drives still to do are queued on one pool (:func:`gazedrive.sim.lockstep.run_jobs`): the
-shifts together, and with the clean drives where those are to do as well (a file of
-other sizes, or one written before it kept its drives, which a clean-only study reads as
-it is).
+them and is kept); a study with more shifts drives only the shifts the file lacks, and one
+with another ``--shift-tracks`` (each shift is driven on the first N held-out tracks,
+recorded as the shift's ``tracks``) drives its shifts again. The drives still to do are
+queued on one pool (:func:`gazedrive.sim.lockstep.run_jobs`): the shifts together, and with
+the clean drives where those are to do as well (a file of other sizes, or one written
+before it kept its drives, which a clean-only study reads as it is).
 """
 
 from __future__ import annotations
@@ -54,7 +55,13 @@ def evaluated(
         kept = {}
     driven = {**(legacy or {}), **kept}
     same_sizes = all(driven.get(k) == getattr(config, k) for k in EVAL_SETTINGS)
-    done = kept.get("shifts", {}) if kept and same_sizes else {}
+    # Shifted drives of another --shift-tracks are redone; those of the asked size are kept.
+    shift_tracks = shift_track_count(config)
+    done = {
+        name: entry
+        for name, entry in (kept.get("shifts", {}) if kept and same_sizes else {}).items()
+        if entry.get("tracks") == shift_tracks
+    }
     todo = [v for v in shifts if variant_name(v) not in done]
     # A file written before the drives were kept still gives the clean numbers (its table
     # has no per-track columns); the drops from clean need them: driven again with the shifts.
@@ -64,7 +71,8 @@ def evaluated(
     seeds = held_out_seeds(config.tracks)
     make_policy = policy_for(driver)
     jobs = [] if clean else [(drive_specs(seeds, config.max_steps), make_policy)]
-    jobs += [(drive_specs(seeds, config.max_steps, v), make_policy) for v in todo]
+    shifted_seeds = seeds[:shift_tracks]
+    jobs += [(drive_specs(shifted_seeds, config.max_steps, v), make_policy) for v in todo]
     info = reader.dataset_info
     results = run_jobs(
         jobs, info.camera, info.width, config.workers, progress=False, desc="study closed loop"
@@ -91,22 +99,31 @@ def evaluated(
     return row
 
 
+def shift_track_count(config) -> int:
+    """How many held-out tracks each shift is driven on: the first ``shift_tracks`` (0 or a
+    config without the field: all of ``tracks``)."""
+    return getattr(config, "shift_tracks", 0) or config.tracks
+
+
 def study_row(seed: int, evaluation: dict, shifts: list[tuple[str, ...]], legacy: dict) -> dict:
     """What the study's table keeps of a run's evaluation: its numbers and per-track rewards
-    and laps, clean and under each of ``shifts`` it was driven under (not the whole drives)."""
+    and laps, clean and under each of ``shifts`` it was driven under (not the whole drives).
+    Each shift's ``clean`` is the clean drives' numbers on the tracks that shift was driven
+    on (the first ones: all of them, or ``--shift-tracks``'), which its drop is paired with."""
     row = {"seed": seed, "mse": evaluation["mse"]}
     row.update({k: evaluation[k] for k in CLOSED_KEYS})
     row["max_steps"] = evaluation.get("max_steps", legacy.get("max_steps"))
     row.update(_per_track(evaluation))
     kept = evaluation.get("shifts", {})
-    row["shifts"] = {
-        variant_name(v): {
-            **{k: kept[variant_name(v)][k] for k in CLOSED_KEYS},
-            **_per_track(kept[variant_name(v)]),
-        }
-        for v in shifts
-        if variant_name(v) in kept
-    }
+    row["shifts"] = {}
+    for v in shifts:
+        if variant_name(v) not in kept:
+            continue
+        under = kept[variant_name(v)]
+        entry = {**{k: under[k] for k in CLOSED_KEYS}, **_per_track(under)}
+        if "drives" in evaluation:
+            entry["clean"] = _closed(evaluation["drives"][: under["tracks"]])
+        row["shifts"][variant_name(v)] = entry
     return row
 
 

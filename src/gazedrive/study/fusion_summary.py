@@ -122,8 +122,10 @@ def shift_summary(results: dict[str, list[dict]], shifts: tuple[str, ...]) -> di
             for key in SHIFT_METRICS:
                 entry[key] = t_interval(np.array([r[key] for r in per_seed], float)).as_dict()
             entry["reward_tracks"] = over_drives([r.get("track_rewards") for r in per_seed])
+            # Paired with the clean drives of the same tracks (the row's ``clean``: the first
+            # ones, under --shift-tracks; rows written before it kept them drove them all).
             entry["drop"] = _paired(
-                [{**clean[r["seed"]], "seed": r["seed"]} for r in per_seed],
+                [{**r.get("clean", clean[r["seed"]]), "seed": r["seed"]} for r in per_seed],
                 {r["seed"]: r for r in per_seed},
                 SHIFT_METRICS,
             )
@@ -144,7 +146,7 @@ def _drop_per_drive(per_seed: list[dict], clean: dict[int, dict]) -> dict | None
         shifted, before = row.get("track_rewards"), clean[row["seed"]].get("track_rewards")
         if shifted is None or before is None:
             return None
-        a += before
+        a += before[: len(shifted)]  # the shift's tracks are the first held-out ones
         b += shifted
     return {"reward": paired_difference(np.array(a), np.array(b)).as_dict()}
 
