@@ -201,12 +201,16 @@ class Executor:
         workers: int = 1,
         ray: str | None = None,
         initializer: Callable[[], None] | None = None,
+        cpus_per_job: int = 1,
     ) -> None:
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
             raise GazedriveError(f"workers must be a positive whole number, got {workers!r}")
         if ray is not None and (not isinstance(ray, str) or not ray.strip()):
             raise GazedriveError(f"--ray must be auto, local or an address, got {ray!r}")
         self.workers, self.ray, self.initializer = workers, ray, initializer
+        # The CPUs Ray reserves for each job: 1 for a drive or an episode; a job that runs
+        # processes or threads of its own (a whole study run) asks for as many as it uses.
+        self.cpus_per_job = cpus_per_job
         if ray is not None:
             require_ray()  # fail before any work starts, not at the first map
 
@@ -244,7 +248,7 @@ class Executor:
     def _map_ray(self, fn: Callable[[Any], Any], jobs: list) -> Iterator[Any]:
         ray = require_ray()
         connect(ray, self.ray)
-        task = ray.remote(num_cpus=1)(_call)
+        task = ray.remote(num_cpus=self.cpus_per_job)(_call)
         shared = ray.put(fn)  # any picklable callable, sent once, not once per job
         refs = [task.remote(shared, job) for job in jobs]
         done = 0

@@ -6,6 +6,7 @@ reproduction (the test scale's DAgger: 1 round of 1 drive of 40 steps)."""
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import json
 import os
 import shutil
@@ -433,3 +434,34 @@ def test_shifts_on_the_first_tracks_pair_with_those_tracks_clean_drives(
 def test_shift_tracks_beyond_the_tracks_are_refused_in_one_line():
     with pytest.raises(ValueError, match="shift_tracks must be between 0"):
         FusionStudyConfig(tracks=20, shift_tracks=21)
+
+
+@pytest.mark.ray
+@pytest.mark.skipif(
+    importlib.util.find_spec("ray") is None,
+    reason="ray is not installed: pip install 'gazedrive[ray]'",
+)
+def test_on_ray_whole_runs_are_the_tasks_and_give_the_pools_numbers(
+    reproduction, dagger_study, tmp_path
+):
+    """Issue 24.4: --ray runs each (seed, variant) run — training, DAgger, evaluation — as one
+    Ray task of --workers CPUs; the table is the one the runs done here one by one gave."""
+    import ray
+
+    source, config, _ = dagger_study
+    here = study_fusion(reproduction, source, config, progress=False)  # as the pool left it
+    out = tmp_path / "study"
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        on_ray = study_fusion(reproduction, out, config, progress=False, ray="local")
+        tasks = ray.util.state.list_tasks(filters=[("name", "=", "_call")], detail=True)
+    finally:
+        ray.shutdown()
+    assert len(tasks) == TINY["seeds"] * len(RUNS)
+    assert all(t.required_resources == {"CPU": float(TINY["workers"])} for t in tasks)
+    assert on_ray["table"] == here["table"]
+    for name in RUNS:  # the same weights, trained and DAgger'd in the Ray workers
+        for part in ("", "dagger"):
+            mine = out / "seed_0" / name / part / "weights.safetensors"
+            theirs = source / "seed_0" / name / part / "weights.safetensors"
+            assert mine.read_bytes() == theirs.read_bytes()

@@ -98,8 +98,22 @@ def test_a_dagger_round_appends_oracle_labelled_episodes_that_training_reads(
     assert config["fit_samples"] + config["val_samples"] == train_frames
     assert config["init"].endswith("round_00") and config["speed_input"] is True
     assert config["select"] == "last"  # a round keeps the driver trained on its data
-    assert Pipeline.from_run(out).takes_speed  # OUT is the last round's driver run
+    assert Pipeline.from_run(out).takes_speed  # OUT is the picked round's driver run
     assert state["rounds"][1]["curve"]["tracks"] == 1
+    # OUT holds the round with the best validation reward (ties: the later); --pick last
+    # makes it the last round's, without driving or training again.
+    rewards = [r["curve"]["reward"] for r in state["rounds"]]
+    best = max(range(len(rewards)), key=lambda i: (rewards[i], i))
+    assert state["picked"] == best
+    assert (out / "weights.safetensors").read_bytes() == (
+        out / "rounds" / f"round_{best:02d}" / "weights.safetensors"
+    ).read_bytes()
+    last = dagger(speed_driver, out, DaggerConfig(**TINY, curve_tracks=1, pick="last"), False)
+    assert last["picked"] == 1 and last["rounds"] == state["rounds"]
+    assert (out / "weights.safetensors").read_bytes() == (
+        out / "rounds" / "round_01" / "weights.safetensors"
+    ).read_bytes()
+    state = dagger(speed_driver, out, DaggerConfig(**TINY, curve_tracks=1, workers=1), False)
     # A finished run resumed with another worker count (a speed setting) redoes nothing; a
     # changed setting is refused by name; a folder that is not a DAgger run is never written.
     saved = json.loads((out / "dagger.json").read_text())
@@ -112,6 +126,22 @@ def test_a_dagger_round_appends_oracle_labelled_episodes_that_training_reads(
     with pytest.raises(GazedriveError, match="is not a DAgger run"):
         dagger(speed_driver, speed_driver.parent, DaggerConfig(**TINY, workers=1), False)
     assert sorted(p.name for p in speed_driver.parent.iterdir()) == before
+
+
+def test_the_picked_round_is_the_best_on_validation_ties_to_the_later_else_the_last():
+    def rounds(*rewards):
+        return [{"round": i, "curve": {"reward": r}} for i, r in enumerate(rewards)]
+
+    best, last = DaggerConfig(pick="best"), DaggerConfig(pick="last")
+    # One seed of the after-DAgger study: its last round had undone the one before.
+    assert best.picked_round(rounds(513.1, 379.6, 928.7, 541.2)) == 2
+    assert last.picked_round(rounds(513.1, 379.6, 928.7, 541.2)) == 3
+    assert best.picked_round(rounds(306.5, 668.7, 928.1, 935.7)) == 3
+    assert best.picked_round(rounds(900.0, 930.0, 930.0)) == 2  # a tie: the later round
+    no_curve = [{"round": 0, "curve": None}, {"round": 1, "curve": None}]
+    assert best.picked_round(no_curve) == 1
+    with pytest.raises(ValueError, match="pick"):
+        DaggerConfig(pick="first")
 
 
 def test_dagger_killed_mid_round_keeps_every_completed_round(speed_driver, tmp_path):

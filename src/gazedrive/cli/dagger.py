@@ -23,7 +23,9 @@ on all of it. Works for Model1/2/3: their attention nets are frozen and need no 
 Drivers trained on the true gaze maps (--input gaze, any fusion) get the synthetic driver's
 gaze of each drive, synced and mapped like the dataset's; a person's gaze (mouse, Tobii,
 OGAMA, EyeLink) is refused: nobody watched the drives.
-OUT ends as a driver run folder (the last round's); OUT/dagger.json has the per-round curve.
+OUT ends as a driver run folder: the round with the best validation reward on the per-round
+curve (tracks 800000+, never the held-out ones; --pick last: the last round's), as Ross et
+al. return the best policy on validation; OUT/dagger.json has the curve and the round picked.
 """
 
 
@@ -55,5 +57,8 @@ def run(args: argparse.Namespace) -> int:
             f"{curve.get('reward', float('nan')):.1f}, laps {curve.get('laps_finished', '-')}"
             f"/{curve.get('tracks', '-')}"
         )
-    print(f"{args.out}: the last round's driver (a run folder for evaluate / drive --model)")
+    print(
+        f"{args.out}: round {state['picked']}'s driver ({config.pick} of the rounds; a run "
+        "folder for evaluate / drive --model)"
+    )
     return 0

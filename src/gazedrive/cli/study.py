@@ -20,6 +20,7 @@ examples:
   gazedrive study fusion runs/repro --dagger --tracks 100 --shift all --seeds 5
   gazedrive study fusion runs/repro --out runs/d --dagger --tracks 100 --shift blur colors+noise
   gazedrive study fusion runs/repro --dagger --tracks 100 --shift all --shift-tracks 20
+  gazedrive study fusion runs/repro --dagger --tracks 100 --seeds 5 --ray auto  # a cluster
 
 Trains Model1 and one driver per fusion variant (multiply = the paper's Model2 with
 --maps roadsal, floor, channel, two-stream with each of --maps: the reproduction's RoadSal
@@ -77,6 +78,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     f.add_argument("root", metavar="RUN_DIR", help="a reproduction folder (gazedrive reproduce)")
     f.add_argument("--out", help="study folder (default RUN_DIR/study; resumed if it exists)")
     add_config_options(f, FusionStudyConfig)
+    f.add_argument(
+        "--ray",
+        metavar="auto|ADDRESS|local",
+        help="run whole runs (train → DAgger → evaluate) as tasks on a Ray cluster, each "
+        "given --workers CPUs for its training threads and drive processes: the study "
+        "scales with the nodes, the numbers are those of the runs done here one after the "
+        "other. auto: the cluster this machine joined with `ray start`; an address "
+        "(HOST:PORT or ray://HOST:10001); local: a fresh Ray on this machine. Needs "
+        "pip install 'gazedrive[ray]', gazedrive on every node and RUN_DIR and OUT on a "
+        "filesystem every node shares",
+    )
     add_no_progress(f)
     f.set_defaults(func=run, writes=lambda args: args.out or f"{args.root}/study")
 
@@ -88,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
 
     config = config_from_args(FusionStudyConfig, args)
     out = Path(args.out) if args.out else Path(args.root) / "study"
-    study_fusion(args.root, out, config, progress=not args.no_progress)
+    study_fusion(args.root, out, config, progress=not args.no_progress, ray=args.ray)
     print((out / "study.md").read_text(), end="")
     print(f"{out}: study.json, study.md and one run folder per seed and variant")
     return 0

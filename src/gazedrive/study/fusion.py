@@ -51,7 +51,7 @@ from gazedrive.data.reproduction import require_reproduction
 from gazedrive.errors import GazedriveError
 from gazedrive.io import atomic_write, read_json, write_json
 from gazedrive.models.attention import FUSIONS, TRAINING_ONLY_FUSIONS
-from gazedrive.parallel import workers_field
+from gazedrive.parallel import Executor, require_folder, workers_field
 from gazedrive.report.study_table import study_markdown
 from gazedrive.sim.shifts import SHIFTS, shift_variants
 from gazedrive.study.dagger_settings import MAX_SEEDS, study_dagger
@@ -64,7 +64,7 @@ from gazedrive.study.fusion_summary import (  # noqa: F401 (the study's API, re-
 )
 from gazedrive.study.resume import check_study_folder, check_trained_run
 from gazedrive.train.checkpoint import last_complete_epoch
-from gazedrive.train.dagger import RUN_FILES
+from gazedrive.train.dagger import RUN_FILES, picked_round
 from gazedrive.train.dagger_config import DAGGER_RESUME, DaggerConfig
 
 MAP_SOURCES = ("roadsal", "autotasksal", "salfcn", "gaze")
@@ -243,23 +243,85 @@ def attention_links(root: Path, seed: int, source: str) -> dict[str, str]:
     )
 
 
-def study_fusion(
-    root: str | Path, out: str | Path, config: FusionStudyConfig, progress: bool = True
-) -> dict:
-    """Train (and with ``--dagger`` DAgger) and evaluate every variant over the seeds, then
-    drive each run under the shifts; writes OUT/study.json and study.md after every run, so
-    a study stopped after hours leaves the table of the runs done so far."""
+@dataclass(frozen=True)
+class RunJob:
+    """One run of the study as a worker does it (this process, or a Ray task on any node of
+    a cluster sharing the folders): train it and DAgger it if not yet done, then evaluate it
+    clean and under ``shifts``. Everything it needs travels in it, so it pickles."""
+
+    root: str
+    out: str
+    config: FusionStudyConfig
+    settings: dict  # the study's settings (config.json): each kept run is checked against them
+    seed: int
+    variant: Variant
+    legacy: dict  # what study_eval.json files written before a setting existed were made with
+    shifts: tuple[tuple[str, ...], ...] = ()
+
+
+def study_run(job: RunJob) -> dict:
+    """Train (resuming), DAgger (resuming) and evaluate one run: its ``study_eval.json``."""
     from gazedrive.train.config import resolve_config
     from gazedrive.train.dagger import dagger
     from gazedrive.train.loop import fit
 
+    root, config, seed, variant = Path(job.root), job.config, job.seed, job.variant
+    data = root / "data"
+    reader = DatasetReader(data)
+    test = reader.episode_indices("test")
+    run = require_folder(job.out) / f"seed_{seed}" / variant.folder
+    if (run / "config.json").is_file():  # started in an earlier sitting: as this study trains?
+        check_trained_run(run, job.settings)
+    trained = last_complete_epoch(run)
+    if trained is None or trained < config.epochs:
+        # Not finished (weights.safetensors is there from epoch 0 on, the best so far):
+        # training resumes from its last checkpoint, and an evaluation kept beside it was
+        # of unfinished weights.
+        (run / EVAL_FILE).unlink(missing_ok=True)
+        links = attention_links(root, seed, variant.options["input"])
+        options = {**variant.options, **links, "speed_input": config.speed_input}
+        train = resolve_config(
+            "driver",
+            str(data),
+            epochs=config.epochs,
+            batch_size=config.batch_size,
+            seed=seed,
+            **options,
+        )
+        fit(train, run, resume=True, progress=False)
+    driver = run
+    if config.dagger:
+        driver = run / DAGGER_DIR
+        dagger_config = study_dagger(root).config(seed, config.workers)
+        if not _dagger_complete(driver, dagger_config):
+            # Resumes a killed DAgger run from its last round; an evaluation kept beside it
+            # was of other weights.
+            (run / EVAL_FILE).unlink(missing_ok=True)
+            dagger(run, driver, dagger_config, progress=False)
+    return evaluated(run, driver, reader, test, config, list(job.shifts), job.legacy)
+
+
+def study_fusion(
+    root: str | Path,
+    out: str | Path,
+    config: FusionStudyConfig,
+    progress: bool = True,
+    ray: str | None = None,
+) -> dict:
+    """Train (and with ``--dagger`` DAgger) and evaluate every variant over the seeds, then
+    drive each run under the shifts; writes OUT/study.json and study.md after every run, so
+    a study stopped after hours leaves the table of the runs done so far.
+
+    ``ray`` (auto, an address or local): whole runs (:func:`study_run`) are the Ray tasks,
+    each given ``config.workers`` CPUs for its own training threads and drive processes, so
+    a cluster runs as many runs at once as it has room for; the numbers are those of the
+    runs done here one after the other (each run depends on its seed and variant only)."""
     root, out = Path(root), Path(out)
     data = root / "data"
     if not (data / "meta" / "info.json").is_file():  # a dataset or a run handed over: say which
         require_reproduction(root, "study fusion")
     reader = DatasetReader(data)  # fails here, with its file named, on a bad dataset
-    test = reader.episode_indices("test")
-    if not test:
+    if not reader.episode_indices("test"):
         raise GazedriveError(f"{data}: no test episodes to evaluate offline")
     rows = variants(config)
     # Variant by variant, each over every seed: Model1's seeds come first (the headline's
@@ -276,14 +338,30 @@ def study_fusion(
     legacy = {"max_steps": earlier.get("max_steps")}
     shifts = shift_variants(config.shift)
     evaluations: dict[tuple[int, str], dict] = {}
+    # Runs of one process each, here one after the other, or whole runs as Ray tasks.
+    executor = Executor(1, ray=ray, cpus_per_job=config.workers)
 
-    def write(phase: str) -> dict:
+    def run_jobs(phase_shifts: list[tuple[str, ...]]) -> list[RunJob]:
+        common = {"root": str(root.absolute()), "out": str(out.absolute())}
+        return [
+            RunJob(
+                **common,
+                config=config,
+                settings=settings,
+                seed=seed,
+                variant=variant,
+                legacy=legacy,
+                shifts=tuple(phase_shifts),
+            )
+            for seed, variant in jobs
+        ]
+
+    def write(phase: str, done: int) -> dict:
         results: dict[str, list[dict]] = {v.name: [] for v in rows}
         for (seed, name), evaluation in evaluations.items():
             results[name].append(study_row(seed, evaluation, shifts, legacy))
         for per_seed in results.values():
             per_seed.sort(key=lambda r: r["seed"])
-        done = len(evaluations) if phase == "clean" else shifted
         state = {"phase": phase, "runs_done": done, "runs": len(jobs)}
         state["complete"] = done == len(jobs) and (phase == "shifts" or not shifts)
         dagger_info = {"settings": improve.settings, "source": improve.source} if improve else None
@@ -292,49 +370,15 @@ def study_fusion(
         return summary
 
     # First every run's training, DAgger and clean evaluation; then the shifted drives.
-    shifted = 0
     summary: dict = {}
-    for seed, variant in tqdm(jobs, desc="fusion study", unit="run", disable=not progress):
-        run = out / f"seed_{seed}" / variant.folder
-        if (run / "config.json").is_file():  # started in an earlier sitting: as this study trains?
-            check_trained_run(run, settings)
-        trained = last_complete_epoch(run)
-        if trained is None or trained < config.epochs:
-            # Not finished (weights.safetensors is there from epoch 0 on, the best so far):
-            # training resumes from its last checkpoint, and an evaluation kept beside it
-            # was of unfinished weights.
-            (run / EVAL_FILE).unlink(missing_ok=True)
-            links = attention_links(root, seed, variant.options["input"])
-            options = {**variant.options, **links, "speed_input": config.speed_input}
-            train = resolve_config(
-                "driver",
-                str(data),
-                epochs=config.epochs,
-                batch_size=config.batch_size,
-                seed=seed,
-                **options,
-            )
-            fit(train, run, resume=True, progress=False)
-        driver = run
-        if improve is not None:
-            driver = run / DAGGER_DIR
-            dagger_config = improve.config(seed, config.workers)
-            if not _dagger_complete(driver, dagger_config):
-                # Resumes a killed DAgger run from its last round; an evaluation kept beside
-                # it was of other weights.
-                (run / EVAL_FILE).unlink(missing_ok=True)
-                dagger(run, driver, dagger_config, progress=False)
-        evaluations[(seed, variant.name)] = evaluated(run, driver, reader, test, config, (), legacy)
-        summary = write("clean")
-    if shifts:
-        bar = tqdm(jobs, desc="fusion study, shifts", unit="run", disable=not progress)
-        for seed, variant in bar:
-            run = out / f"seed_{seed}" / variant.folder
-            driver = run / DAGGER_DIR if improve is not None else run
-            evaluation = evaluated(run, driver, reader, test, config, shifts, legacy)
+    phases = [("clean", []), ("shifts", shifts)] if shifts else [("clean", [])]
+    for phase, phase_shifts in phases:
+        desc = "fusion study" + (", shifts" if phase == "shifts" else "")
+        done = executor.map(study_run, run_jobs(phase_shifts))
+        bar = tqdm(done, total=len(jobs), desc=desc, unit="run", disable=not progress)
+        for count, ((seed, variant), evaluation) in enumerate(zip(jobs, bar, strict=True), 1):
             evaluations[(seed, variant.name)] = evaluation
-            shifted += 1
-            summary = write("shifts")
+            summary = write(phase, count)
     return summary
 
 
@@ -348,9 +392,13 @@ def _dagger_complete(folder: Path, config: DaggerConfig) -> bool:
     check_resume(path, state.get("config", {}), config.to_dict(), DAGGER_RESUME)
     if len(state.get("rounds", [])) != config.rounds + 1:
         return False
-    # Its last round's run copied into the folder whole (a kill mid-copy leaves files out).
-    last = folder / "rounds" / f"round_{config.rounds:02d}"
-    return all((folder / name).is_file() for name in RUN_FILES if (last / name).is_file())
+    # The round ``config`` picks is the one whose run the folder holds, copied whole (a kill
+    # mid-copy leaves files out; a folder of another pick copies the right round again).
+    picked = config.picked_round(state["rounds"])
+    if picked_round(state) != picked:
+        return False
+    chosen = folder / "rounds" / f"round_{picked:02d}"
+    return all((folder / name).is_file() for name in RUN_FILES if (chosen / name).is_file())
 
 
 def _write_study(out: Path, summary: dict) -> None:

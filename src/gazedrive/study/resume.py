@@ -10,6 +10,7 @@ from gazedrive.config import ResumeRule, check_resume
 from gazedrive.errors import GazedriveError
 from gazedrive.io import read_json
 from gazedrive.models.run_info import CONFIG_FILE
+from gazedrive.train.dagger_config import RESUME_FREE
 
 # What every run of the study was trained with, beyond its variant and seed: a resumed study
 # must keep these and its RUN_DIR. The rest may change: which rows and seeds the table has (a
@@ -59,8 +60,19 @@ def check_study_folder(out: Path, settings: dict) -> dict:
     before = {**BEFORE, **saved, "root": settings["root"] if same_root else saved.get("root")}
     if before["dagger"] != settings["dagger"]:  # DAgger on → off (or back): that one change says it
         before["dagger_settings"] = settings["dagger_settings"]
-    check_resume(path, before, settings, STUDY_RESUME)
+    now = dict(settings)
+    # DAgger settings its runs resume with changed (which round's driver a run is: every
+    # round is kept, and each run's evaluation is redone for another) are not the study's.
+    before["dagger_settings"] = _fixed(before["dagger_settings"])
+    now["dagger_settings"] = _fixed(now["dagger_settings"])
+    check_resume(path, before, now, STUDY_RESUME)
     return saved
+
+
+def _fixed(dagger_settings: dict | None) -> dict | None:
+    if dagger_settings is None:
+        return None
+    return {k: v for k, v in dagger_settings.items() if k not in RESUME_FREE}
 
 
 def check_trained_run(run: Path, settings: dict) -> None:

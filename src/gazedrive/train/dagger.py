@@ -44,7 +44,10 @@ Folder ``OUT``::
                                  salmaps/<hash>/ (links + every drive's gaze)
     OUT/rounds/round_NN/         the training run of round NN (round_00 is the base run's copy)
     OUT/dagger.json              config, and one entry per completed round (the commit point)
-    OUT/config.json, weights...  the last completed round's run (OUT is a driver run folder)
+    OUT/config.json, weights...  the picked round's run (OUT is a driver run folder): by
+                                 default the best of the per-round curve on the validation
+                                 tracks 800000+ (``--pick last``: the last round's), as
+                                 Ross et al. return the best policy on validation data
 
 A killed run resumes from its last completed round: a half-done round's episodes are
 deleted and the round is driven again (its drives are deterministic).
@@ -172,8 +175,19 @@ def dagger(
     for round_ in range(len(state["rounds"]), config.rounds + 1):
         state["rounds"].append(_round(out, base, config, gaze, round_, progress, ray))
         write_json(state_path, state)  # the round's commit point
-    _copy_run(out / "rounds" / f"round_{config.rounds:02d}", out)
+    # The run is the picked round's driver: its files first, then dagger.json says whose
+    # they are (a kill between the two leaves "picked" naming the old ones: copied again).
+    picked = config.picked_round(state["rounds"])
+    _copy_run(out / "rounds" / f"round_{picked:02d}", out)
+    state["picked"] = picked
+    write_json(state_path, state)
     return state
+
+
+def picked_round(state: dict) -> int:
+    """Whose files a DAgger folder holds, by its dagger.json: the round it picked (one
+    written before DAgger picked: the last round)."""
+    return int(state.get("picked", state["rounds"][-1]["round"]))
 
 
 def _check_base(path: Path, state: dict, base_run: Path) -> None:

@@ -13,6 +13,10 @@ CURVE_SEED_BASE = 800_000  # validation tracks for the per-round curve (not the 
 # No car gets farther than this off the centre line: CarRacing's playfield is 2000/6 ≈ 333
 # units from the centre each way, so a larger stop_off_road never ends a drive.
 MAX_OFF_ROAD = 1000.0
+# Which round's driver a DAgger run ends as. Ross et al. (2011) return the best policy on
+# validation; the last round is not always it: a round's fine-tuning can undo the one
+# before (seen on 1 of 5 seeds of the after-DAgger study: curve 929 → 541).
+PICKS = ("best", "last")
 
 
 @dataclass(frozen=True)
@@ -52,6 +56,15 @@ class DaggerConfig(StageConfig):
             "range": (0, 100),
         },
     )
+    pick: str = field(
+        default="best",
+        metadata={
+            "help": "whose driver the run is, of the rounds' (round 0 = the base run): best = "
+            "the highest mean reward on the validation tracks of the per-round curve (ties: "
+            "the later round; with --curve-tracks 0: the last), last = the last round's",
+            "choices": PICKS,
+        },
+    )
     workers: int = workers_field("simulator processes (the drives do not depend on it)")
     seed: int = field(
         default=0,
@@ -67,9 +80,21 @@ class DaggerConfig(StageConfig):
     def track_seed(self, round_: int, drive: int) -> int:
         return DAGGER_SEED_BASE + self.seed * 10_000 + round_ * 100 + drive
 
+    def picked_round(self, rounds: list[dict]) -> int:
+        """The round whose driver the run is, of the completed ``rounds`` (dagger.json's)."""
+        last = rounds[-1]["round"]
+        if self.pick == "last" or any(r.get("curve") is None for r in rounds):
+            return last
+        best = max(rounds, key=lambda r: (r["curve"]["reward"], r["round"]))
+        return int(best["round"])
 
-# A DAgger folder resumes with any worker count (the drives do not depend on it) and
-# nothing else changed.
+
+# Settings a DAgger folder resumes with changed: the drives do not depend on the worker
+# count, and every round's run is kept, so another pick only copies another round's.
+RESUME_FREE = frozenset({"workers", "pick"})
+# A DAgger folder resumes with those changed and nothing else; one saved before a setting
+# existed ran with its default (pick: only the last round's run was the folder's, which
+# its dagger.json's missing "picked" records).
 DAGGER_RESUME = ResumeRule(
-    "DAgger", ignored=frozenset({"workers"}), option_names=option_names(DaggerConfig)
+    "DAgger", ignored=RESUME_FREE, missing="default", option_names=option_names(DaggerConfig)
 )
