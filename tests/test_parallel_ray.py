@@ -70,6 +70,19 @@ def test_executor_maps_in_order_on_ray(local_ray):
 
 
 @ray_test
+def test_a_job_gets_the_cpus_it_asks_for_on_ray(local_ray):
+    """A whole study run (its training threads and drive processes) asks for --workers CPUs."""
+
+    def assigned_cpus(job: int) -> float:
+        import ray
+
+        return ray.get_runtime_context().get_assigned_resources().get("CPU", 0.0)
+
+    assert list(Executor(ray="auto", cpus_per_job=2).map(assigned_cpus, [0, 1])) == [2.0, 2.0]
+    assert list(Executor(ray="auto").map(assigned_cpus, [0])) == [1.0]
+
+
+@ray_test
 def test_a_failing_job_raises_its_own_error_on_ray(local_ray, tmp_path):
     with pytest.raises(GazedriveError, match="no such folder"):
         list(Executor(ray="auto").map(require_folder, [str(tmp_path), str(tmp_path / "gone")]))

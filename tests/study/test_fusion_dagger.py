@@ -445,7 +445,8 @@ def test_on_ray_whole_runs_are_the_tasks_and_give_the_pools_numbers(
     reproduction, dagger_study, tmp_path
 ):
     """Issue 24.4: --ray runs each (seed, variant) run — training, DAgger, evaluation — as one
-    Ray task of --workers CPUs; the table is the one the runs done here one by one gave."""
+    Ray task (of --workers CPUs: tests/test_parallel_ray.py); the table is the one the runs
+    done here one by one gave, down to the weights."""
     import ray
 
     source, config, _ = dagger_study
@@ -454,14 +455,19 @@ def test_on_ray_whole_runs_are_the_tasks_and_give_the_pools_numbers(
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
         on_ray = study_fusion(reproduction, out, config, progress=False, ray="local")
-        tasks = ray.util.state.list_tasks(filters=[("name", "=", "_call")], detail=True)
     finally:
         ray.shutdown()
-    assert len(tasks) == TINY["seeds"] * len(RUNS)
-    assert all(t.required_resources == {"CPU": float(TINY["workers"])} for t in tasks)
     assert on_ray["table"] == here["table"]
-    for name in RUNS:  # the same weights, trained and DAgger'd in the Ray workers
-        for part in ("", "dagger"):
-            mine = out / "seed_0" / name / part / "weights.safetensors"
-            theirs = source / "seed_0" / name / part / "weights.safetensors"
-            assert mine.read_bytes() == theirs.read_bytes()
+    from safetensors.numpy import load_file
+
+    for name in RUNS:  # the same weights, trained and DAgger'd in the Ray workers (the
+        for part in ("", "dagger"):  # files' metadata name their own folders)
+            mine = load_file(out / "seed_0" / name / part / "weights.safetensors")
+            theirs = load_file(source / "seed_0" / name / part / "weights.safetensors")
+            assert mine.keys() == theirs.keys()
+            bad = {
+                k: float(np.abs(mine[k] - theirs[k]).max())
+                for k in mine
+                if not np.array_equal(mine[k], theirs[k])
+            }
+            assert not bad, (name, part, bad)

@@ -280,12 +280,16 @@ def study_run(job: RunJob) -> dict:
         (run / EVAL_FILE).unlink(missing_ok=True)
         links = attention_links(root, seed, variant.options["input"])
         options = {**variant.options, **links, "speed_input": config.speed_input}
+        # Threads as the run's CPUs (--workers): the same here and in a Ray task, whose
+        # torch would take the CPUs Ray gave it, and a float sum over other thread counts
+        # changes the weights in their last bits.
         train = resolve_config(
             "driver",
             str(data),
             epochs=config.epochs,
             batch_size=config.batch_size,
             seed=seed,
+            threads=config.workers,
             **options,
         )
         fit(train, run, resume=True, progress=False)
