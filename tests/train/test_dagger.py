@@ -26,6 +26,7 @@ from gazedrive.sim.env import CarRacingSimulator
 from gazedrive.sim.oracle import PurePursuitOracle
 from gazedrive.train.config import resolve_config
 from gazedrive.train.dagger import DaggerConfig, dagger, dagger_episodes
+from gazedrive.train.dagger_config import PICK_TOLERANCE
 from gazedrive.train.loop import fit
 
 TINY = {"rounds": 1, "drives_per_round": 2, "max_steps": 40, "epochs_per_round": 1}
@@ -103,7 +104,7 @@ def test_a_dagger_round_appends_oracle_labelled_episodes_that_training_reads(
     # OUT holds the round with the best validation reward (ties: the later); --pick last
     # makes it the last round's, without driving or training again.
     rewards = [r["curve"]["reward"] for r in state["rounds"]]
-    best = max(range(len(rewards)), key=lambda i: (rewards[i], i))
+    best = max(i for i, r in enumerate(rewards) if r >= max(rewards) - PICK_TOLERANCE)
     assert state["picked"] == best
     assert (out / "weights.safetensors").read_bytes() == (
         out / "rounds" / f"round_{best:02d}" / "weights.safetensors"
@@ -138,6 +139,10 @@ def test_the_picked_round_is_the_best_on_validation_ties_to_the_later_else_the_l
     assert last.picked_round(rounds(513.1, 379.6, 928.7, 541.2)) == 3
     assert best.picked_round(rounds(306.5, 668.7, 928.1, 935.7)) == 3
     assert best.picked_round(rounds(900.0, 930.0, 930.0)) == 2  # a tie: the later round
+    # Within PICK_TOLERANCE (50) of the best counts as tied: a lap a few seconds slower.
+    assert best.picked_round(rounds(221.4, 444.2, 933.7, 930.7)) == 3
+    assert best.picked_round(rounds(221.4, 933.7, 883.8)) == 2
+    assert best.picked_round(rounds(221.4, 933.7, 883.6)) == 1
     no_curve = [{"round": 0, "curve": None}, {"round": 1, "curve": None}]
     assert best.picked_round(no_curve) == 1
     with pytest.raises(ValueError, match="pick"):
