@@ -153,3 +153,43 @@ def test_a_script_without_the_main_guard_is_told_how_to_fix_it(tmp_path, how):
     assert done.returncode != 0
     assert 'if __name__ == "__main__":' in done.stderr
     assert "a worker process died before it finished its job" in done.stderr
+
+
+ORPHAN_SCRIPT = """
+import os, sys, time
+from gazedrive.parallel import Executor
+
+def job(x):
+    print(os.getpid(), flush=True)
+    time.sleep(120)
+    return x
+
+if __name__ == "__main__":
+    list(Executor(2).map(job, [0, 1]))
+"""
+
+
+def _alive(pid: int) -> bool:
+    """Running (an exited worker its new parent has not reaped yet is a zombie: not alive)."""
+    try:
+        state = Path(f"/proc/{pid}/status").read_text()
+    except FileNotFoundError:
+        return False
+    return "\nState:\tZ" not in state
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="prctl is Linux's")
+def test_workers_end_when_their_parent_is_killed_outright(tmp_path):
+    """A parent killed with SIGKILL cannot end its pool; its workers must not go on writing
+    into a folder a resumed run has cleaned (the kernel sends them SIGTERM)."""
+    script = tmp_path / "orphans.py"
+    script.write_text(ORPHAN_SCRIPT)
+    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True)
+    workers = [int(proc.stdout.readline()) for _ in range(2)]
+    assert all(_alive(pid) for pid in workers)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    deadline = time.time() + 20
+    while time.time() < deadline and any(_alive(pid) for pid in workers):
+        time.sleep(0.1)
+    assert not any(_alive(pid) for pid in workers)

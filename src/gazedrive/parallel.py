@@ -30,6 +30,7 @@ import multiprocessing as mp
 import os
 import signal
 import socket
+import sys
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -42,6 +43,7 @@ from gazedrive.io import remove_pending_temporaries
 from gazedrive.machine import usable_cores
 
 INSTALL_HINT = "pip install 'gazedrive[ray]'"
+PR_SET_PDEATHSIG = 1  # prctl(2): the signal a process gets when its parent dies
 RAY_HELP = (
     "run the simulator jobs on a Ray cluster: auto (the cluster this machine joined with "
     "`ray start`), an address (HOST:PORT or ray://HOST:10001), or local (a fresh Ray on this "
@@ -69,7 +71,7 @@ def _pool(workers: int, initializer: Callable[[], None] | None) -> ProcessPoolEx
     if key not in _POOLS:
         ctx = mp.get_context("spawn")  # pygame/SDL state must not be forked
         _POOLS[key] = ProcessPoolExecutor(
-            workers, mp_context=ctx, initializer=_start_worker, initargs=(initializer,)
+            workers, mp_context=ctx, initializer=_start_worker, initargs=(initializer, os.getpid())
         )
     return _POOLS[key]
 
@@ -127,10 +129,27 @@ def _on_sigterm(signum: int, frame: object) -> None:
     os._exit(128 + signal.SIGTERM)
 
 
-def _start_worker(initializer: Callable[[], None] | None) -> None:
+def _start_worker(initializer: Callable[[], None] | None, parent: int | None = None) -> None:
     signal.signal(signal.SIGTERM, _on_sigterm)
+    _end_with_parent(parent)
     if initializer is not None:
         initializer()
+
+
+def _end_with_parent(parent: int | None) -> None:
+    """On Linux, have the kernel send this worker SIGTERM when the process that started it
+    dies: a parent killed outright (SIGKILL, the OOM killer) cannot end its pool, and an
+    orphaned worker would go on writing an episode into a folder that a resumed run has
+    already cleaned of temporary files. (Elsewhere workers end at their next job instead.)"""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    with contextlib.suppress(OSError, AttributeError):
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    if parent is not None and os.getppid() != parent:  # died before prctl took effect
+        _on_sigterm(signal.SIGTERM, None)
 
 
 def _drop_pool(workers: int, initializer: Callable[[], None] | None) -> None:
