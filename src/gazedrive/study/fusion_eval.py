@@ -100,9 +100,9 @@ def evaluated(
 
 
 def shift_track_count(config) -> int:
-    """How many held-out tracks each shift is driven on: the first ``shift_tracks`` (0 or a
-    config without the field: all of ``tracks``)."""
-    return getattr(config, "shift_tracks", 0) or config.tracks
+    """How many held-out tracks each shift is driven on: the first ``shift_tracks`` (0: all
+    of ``tracks``)."""
+    return config.shift_tracks or config.tracks
 
 
 def study_row(seed: int, evaluation: dict, shifts: list[tuple[str, ...]], legacy: dict) -> dict:
