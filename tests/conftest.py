@@ -12,21 +12,42 @@ os.environ.setdefault("GAZEDRIVE_CACHE_DIR", tempfile.mkdtemp(prefix="gazedrive-
 import pytest
 
 from fixtures.datasets import make_dataset
+from fixtures.processes import become_subreaper, end_leftovers
 from gazedrive.data.reader import DatasetReader
+
+_LEFTOVERS: dict[int, str] = {}
 
 
 def pytest_sessionstart(session) -> None:
-    """Compile the hood camera's rasteriser (numba, cached beside its source) before any
-    test starts a process: on a fresh checkout the first compile takes ~20 s, and a CLI
-    subprocess or pool worker waiting on it would run into its test's timeouts."""
+    """Adopt orphaned descendants (fixtures/processes.py). Then compile the hood camera's
+    rasteriser (numba, cached beside its source) before any test starts a process: on a
+    fresh checkout the first compile takes ~20 s, and a CLI subprocess or pool worker
+    waiting on it would run into its test's timeouts."""
     from gazedrive.sim.cameras import CameraView
 
+    become_subreaper()
     view = CameraView("hood", 16)
     sim = view.simulator(2)
     try:
         view.frame(sim, sim.reset(0))
     finally:
         sim.close()
+
+
+def pytest_sessionfinish(session, exitstatus) -> None:
+    """End the kept worker pools, then kill whatever a test left running: a process that
+    outlives the suite holds CI's output open and CI never ends."""
+    from gazedrive.parallel import shutdown_pools
+
+    shutdown_pools()
+    _LEFTOVERS.update(end_leftovers())
+
+
+def pytest_terminal_summary(terminalreporter) -> None:
+    if _LEFTOVERS:
+        terminalreporter.section("processes the tests left running (killed)")
+        for pid, command in sorted(_LEFTOVERS.items()):
+            terminalreporter.write_line(f"{pid}: {command}")
 
 
 @pytest.fixture(scope="session")

@@ -157,15 +157,17 @@ def test_a_script_without_the_main_guard_is_told_how_to_fix_it(tmp_path, how):
 
 ORPHAN_SCRIPT = """
 import os, sys, time
+from pathlib import Path
 from gazedrive.parallel import Executor
 
-def job(x):
-    print(os.getpid(), flush=True)
+def job(folder):
+    # A file, not a line on stdout: a library's banner or a blank line there is not a pid.
+    Path(folder, f"worker-{os.getpid()}").touch()
     time.sleep(120)
-    return x
+    return folder
 
 if __name__ == "__main__":
-    list(Executor(2).map(job, [0, 1]))
+    list(Executor(2).map(job, [sys.argv[1]] * 2))
 """
 
 
@@ -184,12 +186,47 @@ def test_workers_end_when_their_parent_is_killed_outright(tmp_path):
     into a folder a resumed run has cleaned (the kernel sends them SIGTERM)."""
     script = tmp_path / "orphans.py"
     script.write_text(ORPHAN_SCRIPT)
-    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True)
-    workers = [int(proc.stdout.readline()) for _ in range(2)]
-    assert all(_alive(pid) for pid in workers)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    deadline = time.time() + 20
-    while time.time() < deadline and any(_alive(pid) for pid in workers):
-        time.sleep(0.1)
+    folder = tmp_path / "workers"
+    folder.mkdir()
+    proc = subprocess.Popen([sys.executable, str(script), str(folder)])
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and len(list(folder.iterdir())) < 2:
+            time.sleep(0.1)
+        workers = [int(path.name.removeprefix("worker-")) for path in folder.iterdir()]
+        assert len(workers) == 2 and all(_alive(pid) for pid in workers)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        deadline = time.time() + 20
+        while time.time() < deadline and any(_alive(pid) for pid in workers):
+            time.sleep(0.1)
+    finally:  # a failed assertion must not leave the parent (and its workers) running
+        proc.kill()
+        proc.wait()
     assert not any(_alive(pid) for pid in workers)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="a subreaper is Linux's")
+def test_the_suite_adopts_an_orphan_so_it_can_end_it_at_the_close():
+    """tests/fixtures/processes.py: a grandchild whose parent exits is re-parented to the
+    pytest process (not init), where the session's close finds and kills it."""
+    from fixtures.processes import descendants
+
+    # The grandchild must not hold the captured pipes open, or run() would wait it out.
+    start_sleeper = (
+        "import subprocess as s; "
+        "print(s.Popen(['sleep', '60'], stdout=s.DEVNULL, stderr=s.DEVNULL).pid)"
+    )
+    middle = subprocess.run(
+        [sys.executable, "-c", start_sleeper],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    orphan = int(middle.stdout)
+    try:
+        assert orphan in descendants()
+        assert Path(f"/proc/{orphan}/stat").read_text().split(")")[1].split()[1] == str(os.getpid())
+    finally:
+        os.kill(orphan, signal.SIGKILL)
+        os.waitpid(orphan, 0)
