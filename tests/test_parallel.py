@@ -230,3 +230,43 @@ def test_the_suite_adopts_an_orphan_so_it_can_end_it_at_the_close():
     finally:
         os.kill(orphan, signal.SIGKILL)
         os.waitpid(orphan, 0)
+
+
+STUCK_WORKER_SCRIPT = """
+import os, signal, sys, time
+from pathlib import Path
+from gazedrive.parallel import Executor
+
+def deaf_to_sigterm():
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+def job(folder):
+    Path(folder, f"worker-{os.getpid()}").touch()
+    time.sleep(1)
+    return folder
+
+if __name__ == "__main__":
+    folder = sys.argv[1]
+    list(Executor(2, initializer=deaf_to_sigterm).map(job, [folder] * 2))
+    # One worker dies outright; the other cannot be stopped by SIGTERM. The pool is kept.
+    os.kill(int(sorted(os.listdir(folder))[0].removeprefix("worker-")), signal.SIGKILL)
+    time.sleep(1)
+    print("exiting", flush=True)
+"""
+
+
+def test_a_kept_pool_with_a_worker_that_will_not_stop_lets_the_program_exit(tmp_path):
+    """concurrent.futures joins every executor's workers before the interpreter exits; a
+    worker that SIGTERM does not end (here: it ignores it; in CI: one waiting on a queue
+    lock a dead sibling held) hung the exit for ever, and CI with it. Pools end first now,
+    and a worker SIGTERM did not end is killed."""
+    script = tmp_path / "stuck.py"
+    script.write_text(STUCK_WORKER_SCRIPT)
+    folder = tmp_path / "workers"
+    folder.mkdir()
+    done = subprocess.run(
+        [sys.executable, str(script), str(folder)], capture_output=True, text=True, timeout=60
+    )
+    assert done.stdout.strip() == "exiting", done.stderr
+    assert done.returncode == 0, done.stderr
+    assert len(list(folder.iterdir())) == 2

@@ -31,6 +31,7 @@ import os
 import signal
 import socket
 import sys
+import threading
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -168,13 +169,30 @@ def _drop_pool(workers: int, initializer: Callable[[], None] | None) -> None:
     for process in processes:
         with contextlib.suppress(Exception):
             process.join(5)
+    # A worker still alive is killed outright: the executor's own thread joins every worker
+    # before the interpreter may exit, and one left waiting on the job queue's lock (which
+    # an idle sibling held as SIGTERM ended it) would hold the exit for ever.
+    for process in processes:
+        with contextlib.suppress(Exception):
+            if process.is_alive():
+                process.kill()
+                process.join(5)
 
 
-@atexit.register
 def shutdown_pools() -> None:
     """End every kept worker pool (at exit; callable any time, the next map starts anew)."""
     for workers, initializer in list(_POOLS):
         _drop_pool(workers, initializer)
+
+
+# At exit the pools must end before concurrent.futures joins its executors' threads, which
+# it does from threading's exit hooks, ahead of the atexit module's: a kept pool's worker
+# that cannot take its stop signal off the queue (see _drop_pool) would hang the exit there.
+# threading's hooks run last registered first, so this one runs ahead of concurrent.futures'.
+_register_thread_exit = getattr(threading, "_register_atexit", None)
+if _register_thread_exit is not None:
+    _register_thread_exit(shutdown_pools)
+atexit.register(shutdown_pools)  # where threading has no such hook, at least at exit
 
 
 def workers_field(help_text: str) -> Any:
