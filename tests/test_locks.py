@@ -105,6 +105,7 @@ def _gone(pid: int) -> bool:
     return state == "Z"  # a zombie has ended; only its exit status is left
 
 
+@pytest.mark.slow  # long end-to-end work (the default suite's 10 minutes)
 @pytest.mark.timeout(300)
 def test_sigterm_ends_collect_and_its_workers_a_second_writer_is_refused_and_a_rerun_resumes(
     tmp_path,

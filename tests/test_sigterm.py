@@ -170,6 +170,7 @@ def workers_started(verb: Verb, count: int) -> Callable[[], bool]:
 # --- reproduce -----------------------------------------------------------------------------
 
 
+@pytest.mark.slow  # long end-to-end work (the default suite's 10 minutes)
 def test_sigterm_during_reproduce_collect_and_salmaps_then_a_rerun_goes_on(verbs, tmp_path):
     out = tmp_path / "repro"
     argv = ("reproduce", "--scale", "test", "--out", out, "--workers", "2")

@@ -127,6 +127,7 @@ def test_history_pipeline_exports_to_onnx(history_run, tiny_dataset, tmp_path):
     assert np.abs(got - pipeline.act(stacked, speed)).max() <= 1e-4
 
 
+@pytest.mark.slow  # long end-to-end work (the default suite's 10 minutes)
 def test_history_driver_closed_loop_grouped_equals_one_track(history_run, tiny_dataset):
     run = history_run[0]
     seed = held_out_seeds(1)[0]

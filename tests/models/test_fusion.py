@@ -122,10 +122,11 @@ def data(tiny_dataset, tmp_path_factory):
 VARIANTS = [
     ("floor", "roadsal"),
     ("channel", "roadsal"),
-    ("two-stream", "autotasksal"),
+    # Beyond the paper's fusions, slow (the default suite's 10 minutes): -m slow runs them.
+    pytest.param("two-stream", "autotasksal", marks=pytest.mark.slow),
     ("multiply", "salfcn"),
     ("coverage-loss", "gaze"),
-    ("gaze-dropout", "roadsal"),
+    pytest.param("gaze-dropout", "roadsal", marks=pytest.mark.slow),
 ]
 
 

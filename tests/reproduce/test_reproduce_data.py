@@ -44,6 +44,7 @@ def import_ogama(root: Path, tmp: Path, episodes: list[int]) -> None:
     assert main(argv) == 0
 
 
+@pytest.mark.slow  # long end-to-end work (the default suite's 10 minutes)
 def test_reproduce_data_on_ogama_gaze_runs_to_a_report_naming_ogama(tiny_dataset, tmp_path):
     user = copy_dataset(tiny_dataset, tmp_path / "lab")
     episodes = DatasetReader(user).episode_indices()

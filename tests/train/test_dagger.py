@@ -149,6 +149,7 @@ def test_the_picked_round_is_the_best_on_validation_ties_to_the_later_else_the_l
         DaggerConfig(pick="first")
 
 
+@pytest.mark.slow  # long end-to-end work (the default suite's 10 minutes)
 def test_dagger_killed_mid_round_keeps_every_completed_round(speed_driver, tmp_path):
     out = tmp_path / "dagger"
     command = [

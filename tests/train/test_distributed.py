@@ -54,6 +54,7 @@ def torchrun(data: str, out: str, nproc: int = 2) -> tuple[int, str]:
     return proc.returncode, output
 
 
+@pytest.mark.slow  # long end-to-end work (the default suite's 10 minutes)
 def test_two_process_training_matches_one_process(tiny_dataset, tmp_path_factory, tmp_path):
     data = str(salmaps_dataset(tiny_dataset, tmp_path_factory))
     returncode, output = torchrun(data, str(tmp_path / "ddp"))

@@ -8,6 +8,7 @@ import subprocess
 import sys
 import time
 
+import pytest
 from safetensors.torch import load_file
 
 from fixtures.training import REPO, cli, metrics, salmaps_dataset
@@ -38,6 +39,7 @@ def start(*args: str) -> subprocess.Popen:
     )
 
 
+@pytest.mark.slow  # long end-to-end work (the default suite's 10 minutes)
 def test_sigkill_then_resume_gives_the_uninterrupted_weights(
     tiny_dataset, tmp_path_factory, tmp_path
 ):
