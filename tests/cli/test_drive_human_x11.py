@@ -28,6 +28,7 @@ from gazedrive.gaze.live.mouse import ORACLE_COLUMNS
 from gazedrive.gaze.live.window import STRIP_PX
 from gazedrive.gaze.stream import read_stream
 from gazedrive.sim.cameras import CameraView
+from gazedrive.sim.env import FPS
 
 pytestmark = pytest.mark.skipif(
     shutil.which("Xvfb") is None or shutil.which("xdotool") is None,
@@ -170,8 +171,13 @@ def test_a_person_drives_the_hood_camera_in_an_x_window(display, tmp_path):
     expected = [[(u + 0.5) / SCALE, (v + 0.5) / SCALE] for u, v in (LOOK, LATER)]
     np.testing.assert_array_equal(changes, np.array(expected, np.float32))
     assert not valid[-3:].any()  # over the strip at the end
-    frame_samples = (valid & (stream.x == expected[0][0])).sum()
-    assert frame_samples >= 0.8 * 1.4 * 50  # one per frame while looking there
+    # One sample per frame while looking there. The stream's clock is re-timed to the
+    # frames' (simulated, 50 a second), so its span there counts the frames shown then: on
+    # a loaded machine fewer frames come per wall second, and no fewer samples per frame.
+    look_t = stream.t[valid & (stream.x == expected[0][0])]
+    frames_looking = (look_t[-1] - look_t[0]) * FPS
+    assert frames_looking >= 20  # ~1.5 s of wall time looking there
+    assert len(look_t) >= 0.8 * frames_looking
 
 
 def drive_briefly(env: dict, out: Path, seed: int, look: tuple[int, int]) -> str:
