@@ -93,6 +93,22 @@ def window_of(env: dict, pid: int, drive: subprocess.Popen, timeout: float = 20.
     pytest.fail(f"the drive window did not appear: {out}")
 
 
+def wait_until_driving(drive: subprocess.Popen, timeout: float = 60.0) -> None:
+    """Read the drive's output up to its "driving" line (the first frame is shown): keys sent
+    before it, while a loaded machine still builds the track, would end a drive of no steps."""
+    end = time.monotonic() + timeout
+    seen = []
+    while time.monotonic() < end:
+        ready, _, _ = select.select([drive.stdout], [], [], max(0.0, end - time.monotonic()))
+        line = drive.stdout.readline().decode() if ready else ""
+        if not line and drive.poll() is not None:
+            break
+        seen.append(line)
+        if ": driving — " in line:
+            return
+    pytest.fail(f"the drive did not start driving within {timeout:.0f} s: {''.join(seen)}")
+
+
 @contextlib.contextmanager
 def drive_window(env: dict, command: list[str]) -> Iterator[tuple[subprocess.Popen, str]]:
     """Start ``drive --human`` with the pointer off its (centred) window until the script
@@ -117,14 +133,15 @@ def test_a_person_drives_the_hood_camera_in_an_x_window(display, tmp_path):
     command += ["--frame-size", str(SIZE), "--scale", str(SCALE), "--out", str(out)]
     command += ["--seed", str(SEED), "--max-steps", "1500"]  # 30 s: Esc ends it first
     with drive_window(env, command) as (drive, window):
-        time.sleep(1.0)  # the track is built and the first frame shown
+        wait_until_driving(drive)
         # No window manager: the keyboard goes to the window under the pointer.
         xdotool(env, "mousemove", "--sync", "--window", window, *map(str, LOOK))
         time.sleep(0.3)
+        # Held long enough for the counts below at 25 frames a second (a loaded machine).
         xdotool(env, "keydown", "Up")
-        time.sleep(0.8)
+        time.sleep(1.2)
         xdotool(env, "keydown", "Left")
-        time.sleep(0.4)
+        time.sleep(0.6)
         xdotool(env, "keyup", "Left")
         xdotool(env, "keyup", "Up")
         xdotool(env, "mousemove", "--sync", "--window", window, *map(str, LATER))
@@ -185,7 +202,7 @@ def drive_briefly(env: dict, out: Path, seed: int, look: tuple[int, int]) -> str
     command = [sys.executable, "-m", "gazedrive.cli", "drive", "--human", "--camera", "hood"]
     command += ["--frame-size", "96", "--scale", "4", "--out", str(out), "--seed", str(seed)]
     with drive_window(env, command) as (drive, window):
-        time.sleep(1.0)
+        wait_until_driving(drive)
         xdotool(env, "mousemove", "--sync", "--window", window, *map(str, look))
         xdotool(env, "keydown", "Up")
         time.sleep(1.5)

@@ -240,6 +240,11 @@ def run_human(args: argparse.Namespace) -> int:
             camera=camera,
             frame_size=size,
             tracker=tracker,
+            on_first_frame=lambda: print(
+                f"track {args.seed}: driving — the arrow keys steer, give gas and brake; "
+                "Esc ends the episode",
+                flush=True,
+            ),
         )
     finally:
         import pygame

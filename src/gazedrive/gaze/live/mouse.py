@@ -153,12 +153,14 @@ def drive_human(
     camera: str = "hood",
     frame_size: int = 96,
     tracker: TobiiRecorder | None = None,
+    on_first_frame: Callable[[], None] | None = None,
 ) -> tuple[Episode, GazeStream]:
     """One human drive on track ``seed`` through ``camera``: the episode (frames
     ``frame_size`` square) and its gaze stream (frame pixels): the mouse's, or the eye
     tracker's where ``tracker`` is given. ``screen`` (a pygame display of
     :attr:`HumanView.window_size`, or None) shows the view ``scale`` window pixels per frame
-    pixel."""
+    pixel; ``on_first_frame`` is called once the first frame is shown (the track is built
+    and the drive's clock runs)."""
     import pygame
 
     view = HumanView(camera, frame_size, scale)
@@ -179,6 +181,7 @@ def drive_human(
             clock,
             realtime,
             tracker,
+            on_first_frame,
         )
     tiles = sim.tiles_visited() if hasattr(sim, "tiles_visited") else 0
     episode = recorder.episode(
@@ -214,6 +217,7 @@ def _drive_loop(
     clock: Callable[[], float],
     realtime: bool,
     tracker: TobiiRecorder | None = None,
+    on_first_frame: Callable[[], None] | None = None,
 ) -> tuple[list[float], bool]:
     """Drive until the episode ends or the human quits, recording every step (the human's
     action, the oracle's for reference); returns the display times and whether a lap ended.
@@ -232,6 +236,8 @@ def _drive_loop(
         if tracker is not None:
             tracker.mark("end" if display else "start")
         display.append(shown)
+        if len(display) == 1 and on_first_frame is not None:
+            on_first_frame()
         inputs.sample(shown)
         decision = oracle.act(car)
         action = inputs.action
