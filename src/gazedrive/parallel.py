@@ -191,7 +191,8 @@ def shutdown_pools() -> None:
 # threading's hooks run last registered first, so this one runs ahead of concurrent.futures'.
 _register_thread_exit = getattr(threading, "_register_atexit", None)
 if _register_thread_exit is not None:
-    _register_thread_exit(shutdown_pools)
+    with contextlib.suppress(RuntimeError):  # imported while the interpreter already exits
+        _register_thread_exit(shutdown_pools)
 atexit.register(shutdown_pools)  # where threading has no such hook, at least at exit
 
 
