@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from fixtures.datasets import copy_dataset
+from fixtures.processes import children
 from gazedrive.cli import main
 from gazedrive.data.reader import DatasetReader
 from gazedrive.locks import FolderLock, lock_path
@@ -90,13 +91,6 @@ def test_a_new_folder_is_locked_without_creating_it(tmp_path):
     assert not lock.path.exists()
 
 
-def _children(pid: int) -> list[int]:
-    found = []
-    for task in Path(f"/proc/{pid}/task").iterdir():
-        found += [int(p) for p in (task / "children").read_text().split()]
-    return found
-
-
 def _gone(pid: int) -> bool:
     try:
         state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
@@ -122,7 +116,7 @@ def test_sigterm_ends_collect_and_its_workers_a_second_writer_is_refused_and_a_r
     second = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=120)
     assert second.returncode == 2
     assert f"is being written by PID {first.pid} on " in second.stderr
-    workers = _children(first.pid)
+    workers = children(first.pid)
     assert workers, "collect started no worker processes"
     first.send_signal(signal.SIGTERM)
     _, err = first.communicate(timeout=120)

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+from fixtures.processes import children
 from gazedrive import parallel
 from gazedrive.data.reader import DatasetReader
 from gazedrive.errors import GazedriveError
@@ -75,15 +76,6 @@ def _die(x: int) -> int:
     return x
 
 
-def _children() -> set[int]:
-    """This process's child processes, from /proc (no psutil here)."""
-    found = set()
-    for task in Path(f"/proc/{os.getpid()}/task").iterdir():
-        text = (task / "children").read_text().split()
-        found |= {int(pid) for pid in text}
-    return found
-
-
 def test_a_killed_worker_fails_the_map_in_one_line(fresh_pools):
     started = time.monotonic()
     with pytest.raises(GazedriveError, match="a worker process died before it finished"):
@@ -98,7 +90,7 @@ def test_a_worker_killed_mid_drive_fails_collect_and_resume_finishes(fresh_pools
     # A real collect with two simulator workers; one is killed while it drives.
     config = CollectConfig(episodes=3, max_steps=300, camera="top")
     out = tmp_path / "ds"
-    before = _children()
+    before = children(os.getpid())
     errors: list[BaseException] = []
 
     def run() -> None:
@@ -113,7 +105,7 @@ def test_a_worker_killed_mid_drive_fails_collect_and_resume_finishes(fresh_pools
     while time.monotonic() < deadline and not (out / "data").is_dir():
         time.sleep(0.1)  # the workers are up and driving once the dataset folder exists
     time.sleep(1.0)
-    workers = sorted(_children() - before)
+    workers = sorted(children(os.getpid()) - before)
     assert workers, "no worker process was started"
     os.kill(workers[-1], signal.SIGKILL)
     thread.join(120)

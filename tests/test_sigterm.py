@@ -24,6 +24,7 @@ import pyarrow.parquet as pq
 import pytest
 from safetensors.numpy import load_file
 
+from fixtures.processes import children
 from gazedrive.io import TMP_PREFIX
 from gazedrive.locks import SUFFIX as LOCK_SUFFIX
 
@@ -32,12 +33,7 @@ TERMINATED = "terminated (SIGTERM); finished outputs are kept"
 
 def descendants(pid: int) -> set[int]:
     """Every process below ``pid`` (workers, their helpers), from /proc (no psutil here)."""
-    found: set[int] = set()
-    for task in Path(f"/proc/{pid}/task").glob("*"):
-        try:
-            found |= {int(child) for child in (task / "children").read_text().split()}
-        except OSError:  # the thread or the process ended meanwhile
-            continue
+    found = children(pid)
     for child in list(found):
         found |= descendants(child)
     return found
