@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from fixtures.datasets import copy_dataset
-from fixtures.processes import children
+from fixtures.processes import children, command_line, running
 from gazedrive.cli import main
 from gazedrive.data.reader import DatasetReader
 from gazedrive.locks import FolderLock, lock_path
@@ -91,14 +91,6 @@ def test_a_new_folder_is_locked_without_creating_it(tmp_path):
     assert not lock.path.exists()
 
 
-def _gone(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except OSError:
-        return True
-    return state == "Z"  # a zombie has ended; only its exit status is left
-
-
 @pytest.mark.slow  # long end-to-end work (the default suite's 10 minutes)
 @pytest.mark.timeout(300)
 def test_sigterm_ends_collect_and_its_workers_a_second_writer_is_refused_and_a_rerun_resumes(
@@ -123,9 +115,9 @@ def test_sigterm_ends_collect_and_its_workers_a_second_writer_is_refused_and_a_r
     assert first.returncode == 143, err
     assert "terminated (SIGTERM); finished outputs are kept" in err
     deadline = time.monotonic() + 10
-    while time.monotonic() < deadline and not all(_gone(pid) for pid in workers):
+    while time.monotonic() < deadline and any(running(pid) for pid in workers):
         time.sleep(0.1)
-    left = [Path(f"/proc/{pid}/cmdline").read_bytes() for pid in workers if not _gone(pid)]
+    left = [command_line(pid) for pid in workers if running(pid)]
     assert not left, f"processes outlived their collect: {left}"
     assert not lock_path(out).exists()
     resumed = subprocess.run(

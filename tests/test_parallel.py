@@ -10,11 +10,10 @@ import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
 
 import pytest
 
-from fixtures.processes import children
+from fixtures.processes import children, running
 from gazedrive import parallel
 from gazedrive.data.reader import DatasetReader
 from gazedrive.errors import GazedriveError
@@ -163,15 +162,6 @@ if __name__ == "__main__":
 """
 
 
-def _alive(pid: int) -> bool:
-    """Running (an exited worker its new parent has not reaped yet is a zombie: not alive)."""
-    try:
-        state = Path(f"/proc/{pid}/status").read_text()
-    except FileNotFoundError:
-        return False
-    return "\nState:\tZ" not in state
-
-
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="prctl is Linux's")
 def test_workers_end_when_their_parent_is_killed_outright(tmp_path):
     """A parent killed with SIGKILL cannot end its pool; its workers must not go on writing
@@ -186,16 +176,16 @@ def test_workers_end_when_their_parent_is_killed_outright(tmp_path):
         while time.time() < deadline and len(list(folder.iterdir())) < 2:
             time.sleep(0.1)
         workers = [int(path.name.removeprefix("worker-")) for path in folder.iterdir()]
-        assert len(workers) == 2 and all(_alive(pid) for pid in workers)
+        assert len(workers) == 2 and all(running(pid) for pid in workers)
         proc.send_signal(signal.SIGKILL)
         proc.wait()
         deadline = time.time() + 20
-        while time.time() < deadline and any(_alive(pid) for pid in workers):
+        while time.time() < deadline and any(running(pid) for pid in workers):
             time.sleep(0.1)
     finally:  # a failed assertion must not leave the parent (and its workers) running
         proc.kill()
         proc.wait()
-    assert not any(_alive(pid) for pid in workers)
+    assert not any(running(pid) for pid in workers)
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="a subreaper is Linux's")

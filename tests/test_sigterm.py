@@ -24,28 +24,11 @@ import pyarrow.parquet as pq
 import pytest
 from safetensors.numpy import load_file
 
-from fixtures.processes import children
+from fixtures.processes import descendants, running
 from gazedrive.io import TMP_PREFIX
 from gazedrive.locks import SUFFIX as LOCK_SUFFIX
 
 TERMINATED = "terminated (SIGTERM); finished outputs are kept"
-
-
-def descendants(pid: int) -> set[int]:
-    """Every process below ``pid`` (workers, their helpers), from /proc (no psutil here)."""
-    found = children(pid)
-    for child in list(found):
-        found |= descendants(child)
-    return found
-
-
-def running(pid: int) -> bool:
-    """Whether ``pid`` is a live process (a zombie waiting for its reaper is not)."""
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return False
-    return stat.rsplit(")", 1)[1].split()[0] != "Z"
 
 
 class Verb:
@@ -87,7 +70,7 @@ class Verb:
     def terminate(self) -> None:
         """SIGTERM to the verb alone (as `kill PID` sends it), then the checks every stop must
         pass: 143, one line, no traceback, no process of its left within a few seconds."""
-        children = descendants(self.proc.pid)
+        below = set(descendants(self.proc.pid))
         os.kill(self.proc.pid, signal.SIGTERM)
         code = self.proc.wait(120)
         err = self.stderr
@@ -96,9 +79,9 @@ class Verb:
         last = err.replace("\r", "\n").strip().splitlines()[-1]
         assert last.startswith(f"gazedrive {self.verb}: {TERMINATED}"), err[-3000:]
         deadline = time.monotonic() + 10
-        while any(running(pid) for pid in children) and time.monotonic() < deadline:
+        while any(running(pid) for pid in below) and time.monotonic() < deadline:
             time.sleep(0.1)
-        assert not [pid for pid in children if running(pid)], "worker processes left running"
+        assert not [pid for pid in below if running(pid)], "worker processes left running"
 
     def finish(self, timeout: float = 600) -> str:
         """Wait for the verb to end on its own; it must succeed. Its stdout."""
