@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -176,10 +177,29 @@ def test_dagger_killed_mid_round_keeps_every_completed_round(speed_driver, tmp_p
     assert len(dagger_episodes(DatasetReader(out / "data"))) == 2
 
 
+def test_dagger_resumes_a_round_killed_before_its_first_checkpoint(speed_driver, tmp_path):
+    # What a kill leaves between a round's config.json and its first checkpoint: the round's
+    # folder holds a config (and the weights it started from), dagger.json lacks its row.
+    out = tmp_path / "dagger"
+    config = DaggerConfig(**TINY, curve_tracks=0, workers=1)
+    finished = dagger(speed_driver, out, config, False)
+    state = json.loads((out / "dagger.json").read_text())
+    state["rounds"] = state["rounds"][:1]
+    (out / "dagger.json").write_text(json.dumps(state))
+    round_1 = out / "rounds" / "round_01"
+    shutil.rmtree(round_1 / "checkpoint")
+    (round_1 / "metrics.jsonl").unlink()
+    assert (round_1 / "config.json").is_file()
+    resumed = dagger(speed_driver, out, config, False)  # was: "already holds a training run"
+    assert [r["round"] for r in resumed["rounds"]] == [0, 1]
+    assert resumed["rounds"][1]["episodes"] == finished["rounds"][1]["episodes"]
+    assert (round_1 / "checkpoint").is_dir() and len(
+        dagger_episodes(DatasetReader(out / "data"))
+    ) == 2
+
+
 def copy_run(run: Path, dest: Path, **changes: object) -> dict:
     """A copy of ``run`` whose config.json has ``changes``; returns the original config."""
-    import shutil
-
     shutil.copytree(run, dest)
     config = json.loads((dest / "config.json").read_text())
     (dest / "config.json").write_text(json.dumps({**config, **changes}))

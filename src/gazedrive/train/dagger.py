@@ -257,7 +257,9 @@ def _round(
         },
         source=base.source,
     )
-    fit(train, run, resume=(run / "checkpoint").is_dir(), overwrite=False, progress=progress)
+    # Always resume: a round killed after its config.json but before its first checkpoint
+    # starts afresh (fit's rule), one killed later goes on from its newest checkpoint.
+    fit(train, run, resume=True, overwrite=False, progress=progress)
     return {
         "round": round_,
         "beta": config.beta(round_),
