@@ -211,6 +211,39 @@ def test_a_closed_pipe_ends_a_verb_quietly(tiny_dataset):
     assert "Traceback" not in done.stderr and "Exception ignored" not in done.stderr
 
 
+STARTUP = """
+import sys
+from gazedrive.cli import main
+code = main(sys.argv[1:])
+print(code, sorted(m for m in ("torch", "scipy.stats") if m in sys.modules), file=sys.stderr)
+"""
+
+
+def test_a_verb_builds_only_its_own_command_line(tmp_path):
+    # `gazedrive collect` neither imports torch nor scipy.stats (a second a start): only the
+    # verb named is registered, and the simulator's modules do without torch. --help and a
+    # misspelt verb still see every verb.
+    def run(*argv: str) -> subprocess.CompletedProcess:
+        env = {**os.environ, "SDL_VIDEODRIVER": "dummy"}
+        command = [sys.executable, "-c", STARTUP, *argv]
+        return subprocess.run(command, capture_output=True, text=True, env=env, timeout=120)
+
+    done = run("collect", "--out", str(tmp_path / "ds"), "--episodes", "0")
+    assert done.stderr.splitlines()[-2:] == [
+        "gazedrive collect: error: --episodes 0: expected a number > 0",
+        "2 []",
+    ], done.stderr
+    assert run("train", "--help").stdout.startswith("usage: gazedrive train")
+    listing = run("--help").stdout
+    for verb in ("collect", "gaze", "train", "dagger", "study", "export", "export-lerobot"):
+        assert f"\n    {verb}" in listing, listing
+    misspelt = subprocess.run(
+        [sys.executable, "-m", "gazedrive.cli", "colect"], capture_output=True, text=True
+    )
+    assert misspelt.returncode == 2 and "invalid choice: 'colect'" in misspelt.stderr
+    assert "'collect'" in misspelt.stderr and "'export-lerobot'" in misspelt.stderr
+
+
 def test_an_unknown_option_is_reported_with_the_verbs_usage(capsys):
     with pytest.raises(SystemExit) as exit_:
         main(["collect", "--out", "x", "--bogus", "1"])

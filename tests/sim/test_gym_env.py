@@ -16,7 +16,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import gazedrive
-from gazedrive.data.frames import mask_hud
+from gazedrive.data.hud import mask_hud
 from gazedrive.gaze.synth.episodes import SynthGazeConfig, synthesize
 from gazedrive.gaze.synth.online import make_env
 from gazedrive.gaze.synth.road import KINDS

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from fixtures.colors import is_grass, is_road
-from gazedrive.data.frames import mask_hud
+from gazedrive.data.hud import mask_hud
 from gazedrive.sim.env import CarRacingSimulator
 from gazedrive.sim.oracle import OracleParams, PurePursuitOracle
 from gazedrive.sim.top_camera import FULL_ZOOM, TopDownCamera, zoom_at

@@ -66,7 +66,20 @@ ways attention can enter a driver.
 """
 
 
-def build_parser() -> argparse.ArgumentParser:
+def verb_module(argv: Sequence[str]) -> str | None:
+    """The module of the verb ``argv`` names (its first word: ``export-lerobot`` →
+    ``export_lerobot``), or None when it names none (``--help``, a misspelt verb)."""
+    if not argv or argv[0].startswith("-"):
+        return None
+    name = argv[0].replace("-", "_")
+    return name if name in verb_modules() else None
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The command line of every verb, or with ``only`` (a verb module's name) of that one
+    verb: a verb's module imports what its options are built from (the training configs
+    bring torch, the study scipy), about a second a start that `gazedrive collect`, `info`
+    or a refusal need not pay."""
     parser = argparse.ArgumentParser(
         prog="gazedrive",
         description=DESCRIPTION,
@@ -74,7 +87,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"gazedrive {__version__}")
     sub = parser.add_subparsers(dest="verb", metavar="VERB", required=True)
-    for name in verb_modules():
+    for name in [only] if only else verb_modules():
         module = importlib.import_module(f"gazedrive.cli.{name}")
         if hasattr(module, "register"):
             module.register(sub)
@@ -146,7 +159,8 @@ def disk_full_message(error: OSError, folder: str | None) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(verb_module(argv))
     args, unknown = parser.parse_known_args(argv)
     if unknown:
         getattr(args, "_parser", parser).error(f"unrecognized arguments: {' '.join(unknown)}")

@@ -1,11 +1,9 @@
-"""Frames as the models see them: HUD masking, resizing to the models' side, float input.
+"""Frames as the models see them: HUD rows zeroed, resized to the models' side, float input.
 
 These are the transforms every learning stage shares (training, the inference pipeline,
 saliency evaluation), kept in the data layer so that neither the simulator nor the models
-have to be imported to prepare a frame. CarRacing's bottom ``HUD_FRACTION`` of rows shows
-speed, steering and wheel indicators (the action itself): they are zeroed before any model
-sees a frame. A dataset's ``hud_rows`` (meta/info.json) says how many rows that is; hood
-frames have none.
+have to be imported to prepare a frame. Which rows are CarRacing's HUD, and masking them in
+numpy, is :mod:`gazedrive.data.hud`'s (no torch); here the same mask as a tensor.
 """
 
 from __future__ import annotations
@@ -14,28 +12,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-HUD_FRACTION = 12 / 96  # CarRacing's bottom rows carry speed / steering indicators
 MODEL_SIZE = 96  # RoadSal's and the driver's input side (section 2.3)
-
-
-def hud_rows(height: int) -> int:
-    """CarRacing's HUD rows at a frame height (12 of 96)."""
-    return round(height * HUD_FRACTION)
-
-
-def mask_hud(frames: np.ndarray, rows: int | None = None) -> np.ndarray:
-    """Zero the HUD rows (speed, steering and wheel indicators show the action itself).
-
-    Works on one frame (H, W, C) or a batch (..., H, W, C); returns a copy. ``rows`` is the
-    dataset's ``hud_rows`` (0 for hood frames, which have no HUD); by default CarRacing's.
-    """
-    if frames.ndim < 3:
-        raise ValueError(f"expected frames shaped (..., H, W, C), got {frames.shape}")
-    out = np.array(frames, copy=True)
-    rows = hud_rows(frames.shape[-3]) if rows is None else rows
-    if rows:
-        out[..., -rows:, :, :] = 0
-    return out
 
 
 def hud_keep(height: int, rows: int) -> torch.Tensor:

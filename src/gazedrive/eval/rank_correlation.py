@@ -14,7 +14,6 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from scipy.stats import rankdata
 
 MIN_PAIRS = 3  # two points are always perfectly ranked: ρ = ±1 says nothing
 
@@ -48,6 +47,8 @@ def spearman(x: np.ndarray, y: np.ndarray) -> float | None:
     x, y = _pairs(x, y)
     if x.size < 2:
         return None
+    from scipy.stats import rankdata  # here: scipy.stats costs every CLI verb ~1 s to import
+
     r = float(_rank_pearson(rankdata(x), rankdata(y)))
     return None if np.isnan(r) else r
 
@@ -69,6 +70,8 @@ def spearman_bootstrap(
     rho = spearman(x, y) if x.size >= MIN_PAIRS else None
     if rho is None:
         return RankCorrelation(None, None, None, int(x.size), 0, 0)
+    from scipy.stats import rankdata
+
     picks = np.random.default_rng(seed).integers(0, x.size, size=(resamples, x.size))
     rhos = _rank_pearson(rankdata(x[picks], axis=1), rankdata(y[picks], axis=1))
     kept = rhos[~np.isnan(rhos)]

@@ -34,10 +34,10 @@ from torch import nn
 from gazedrive.data.frames import (
     frames_batch,
     hud_keep,
-    hud_rows,
     resize_to_model,
     stack_history,
 )
+from gazedrive.data.hud import hud_rows
 from gazedrive.errors import GazedriveError
 from gazedrive.models.attention import (
     FUSIONS,

@@ -28,7 +28,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from gazedrive.data.frames import mask_hud
+from gazedrive.data.hud import mask_hud
 from gazedrive.sim.base import Camera, CarState
 from gazedrive.sim.cameras import CameraView, make_camera
 from gazedrive.sim.env import FPS

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gazedrive.data.frames import HUD_FRACTION
+from gazedrive.data.hud import HUD_FRACTION
 
 SURFACE_W = 1000.0  # CarRacing WINDOW_W
 SURFACE_H = 800.0  # CarRacing WINDOW_H

@@ -22,7 +22,7 @@ from tqdm import tqdm
 from gazedrive import constants
 from gazedrive.config import StageConfig
 from gazedrive.data.folders import episode_name
-from gazedrive.data.frames import mask_hud
+from gazedrive.data.hud import mask_hud
 from gazedrive.data.reader import DatasetReader
 from gazedrive.errors import GazedriveError
 from gazedrive.gaze.maps.central_bias import central_bias_crops
