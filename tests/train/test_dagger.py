@@ -102,6 +102,11 @@ def test_a_dagger_round_appends_oracle_labelled_episodes_that_training_reads(
     assert config["select"] == "last"  # a round keeps the driver trained on its data
     assert Pipeline.from_run(out).takes_speed  # OUT is the picked round's driver run
     assert state["rounds"][1]["curve"]["tracks"] == 1
+    # Where each round's time went, in wall seconds per part.
+    assert set(state["rounds"][0]["seconds"]) == {"link", "curve"}
+    assert set(state["rounds"][1]["seconds"]) == {"drive", "train", "curve"}
+    assert all(v >= 0 for r in state["rounds"] for v in r["seconds"].values())
+    assert state["rounds"][1]["seconds"]["train"] > 0
     # OUT holds the round with the best validation reward (ties: the later); --pick last
     # makes it the last round's, without driving or training again.
     rewards = [r["curve"]["reward"] for r in state["rounds"]]

@@ -203,6 +203,7 @@ def test_a_killed_round_is_dropped_whole_and_resumes_to_the_same_gaze(coverage, 
     shutil.copytree(coverage.out, out)
     data = out / "data"
     [index] = coverage.state["rounds"][1]["episodes"]
+    assert set(coverage.state["rounds"][1]["seconds"]) == {"drive", "gaze", "train", "curve"}
     finished = saved_gaze(data, index)
     # Killed during round 1's maps: the drive, its stream and its sync written, no maps yet,
     # nothing trained, round 1 not committed to dagger.json.

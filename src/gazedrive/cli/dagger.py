@@ -55,10 +55,18 @@ def run(args: argparse.Namespace) -> int:
         print(
             f"round {r['round']} (β {r['beta']:.3g}): validation reward "
             f"{curve.get('reward', float('nan')):.1f}, laps {curve.get('laps_finished', '-')}"
-            f"/{curve.get('tracks', '-')}"
+            f"/{curve.get('tracks', '-')}{_seconds_text(r.get('seconds'))}"
         )
     print(
         f"{args.out}: round {state['picked']}'s driver ({config.pick} of the rounds; a run "
         "folder for evaluate / drive --model)"
     )
     return 0
+
+
+def _seconds_text(seconds: dict | None) -> str:
+    """ "; drive 12.3 s, train 20.1 s, curve 5.0 s": where the round's time went (rounds
+    written before dagger.json kept it: nothing)."""
+    if not seconds:
+        return ""
+    return "; " + ", ".join(f"{part} {value:.1f} s" for part, value in seconds.items())

@@ -57,6 +57,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import time
 from pathlib import Path
 from typing import Any
 
@@ -215,12 +216,21 @@ def _start(
     """Round 0: the base dataset linked into ``out/data`` (with the gaze a gaze-map driver
     trained on), the base driver and its curve; its dagger.json row. Safe to run again
     after a kill: every step redoes or skips."""
+    started = time.perf_counter()
     link_dataset(Path(base.data), out / "data")
     if gaze is not None:
         link_gaze(Path(base.data), out / "data", gaze)
     _copy_run(base_run, out / "rounds" / "round_00")
+    linked = time.perf_counter()
     curve = _curve(out / "rounds" / "round_00", base, config, progress, ray)
-    return {"round": 0, "beta": 1.0, "episodes": [], "curve": curve}
+    seconds = {"link": linked - started, "curve": time.perf_counter() - linked}
+    return {"round": 0, "beta": 1.0, "episodes": [], "curve": curve, "seconds": _rounded(seconds)}
+
+
+def _rounded(seconds: dict[str, float]) -> dict[str, float]:
+    """A round's wall seconds per part (where DAgger's time goes), to 0.1 s. Measured, so
+    they are the one part of dagger.json a rerun does not repeat exactly."""
+    return {part: round(value, 1) for part, value in seconds.items()}
 
 
 def _round(
@@ -239,11 +249,22 @@ def _round(
     data = out / "data"
     previous = out / "rounds" / f"round_{round_ - 1:02d}"
     episodes = round_episodes(config, round_)
+    clock = time.perf_counter()
+    seconds: dict[str, float] = {}
+
+    def lap(part: str) -> None:
+        nonlocal clock
+        now = time.perf_counter()
+        seconds[part] = now - clock
+        clock = now
+
     drop_episodes(data, episodes)  # leftovers of a killed attempt at this round
     drives = _drive_round(previous, data, base, config, round_, episodes, progress, ray)
     rebuild_index(data)
+    lap("drive")
     if gaze is not None:  # the drives' gaze, so that fine-tuning has a map for each frame
         add_gaze(data, gaze, episodes, progress)
+        lap("gaze")
     run = out / "rounds" / f"round_{round_:02d}"
     train = TrainConfig.from_dict(
         {
@@ -260,13 +281,17 @@ def _round(
     # Always resume: a round killed after its config.json but before its first checkpoint
     # starts afresh (fit's rule), one killed later goes on from its newest checkpoint.
     fit(train, run, resume=True, overwrite=False, progress=progress)
+    lap("train")  # with the attention maps of a Model2/3 (its frozen net over every frame)
+    curve = _curve(run, base, config, progress, ray)
+    lap("curve")
     return {
         "round": round_,
         "beta": config.beta(round_),
         "episodes": episodes,
         "drives": summarise(drives),
         "frames": int(sum(d["steps"] for d in drives)),
-        "curve": _curve(run, base, config, progress, ray),
+        "curve": curve,
+        "seconds": _rounded(seconds),
     }
 
 
