@@ -216,21 +216,30 @@ def _start(
     """Round 0: the base dataset linked into ``out/data`` (with the gaze a gaze-map driver
     trained on), the base driver and its curve; its dagger.json row. Safe to run again
     after a kill: every step redoes or skips."""
-    started = time.perf_counter()
+    laps = Laps()
     link_dataset(Path(base.data), out / "data")
     if gaze is not None:
         link_gaze(Path(base.data), out / "data", gaze)
     _copy_run(base_run, out / "rounds" / "round_00")
-    linked = time.perf_counter()
+    laps.lap("link")
     curve = _curve(out / "rounds" / "round_00", base, config, progress, ray)
-    seconds = {"link": linked - started, "curve": time.perf_counter() - linked}
-    return {"round": 0, "beta": 1.0, "episodes": [], "curve": curve, "seconds": _rounded(seconds)}
+    laps.lap("curve")
+    return {"round": 0, "beta": 1.0, "episodes": [], "curve": curve, "seconds": laps.seconds}
 
 
-def _rounded(seconds: dict[str, float]) -> dict[str, float]:
-    """A round's wall seconds per part (where DAgger's time goes), to 0.1 s. Measured, so
-    they are the one part of dagger.json a rerun does not repeat exactly."""
-    return {part: round(value, 1) for part, value in seconds.items()}
+class Laps:
+    """A round's wall seconds per part, to 0.1 s (where DAgger's time goes): each
+    :meth:`lap` closes the part since the previous one. Measured, so they are the one part
+    of dagger.json a rerun does not repeat exactly."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+        self._since = time.perf_counter()
+
+    def lap(self, part: str) -> None:
+        now = time.perf_counter()
+        self.seconds[part] = round(now - self._since, 1)
+        self._since = now
 
 
 def _round(
@@ -249,22 +258,14 @@ def _round(
     data = out / "data"
     previous = out / "rounds" / f"round_{round_ - 1:02d}"
     episodes = round_episodes(config, round_)
-    clock = time.perf_counter()
-    seconds: dict[str, float] = {}
-
-    def lap(part: str) -> None:
-        nonlocal clock
-        now = time.perf_counter()
-        seconds[part] = now - clock
-        clock = now
-
+    laps = Laps()
     drop_episodes(data, episodes)  # leftovers of a killed attempt at this round
     drives = _drive_round(previous, data, base, config, round_, episodes, progress, ray)
     rebuild_index(data)
-    lap("drive")
+    laps.lap("drive")
     if gaze is not None:  # the drives' gaze, so that fine-tuning has a map for each frame
         add_gaze(data, gaze, episodes, progress)
-        lap("gaze")
+        laps.lap("gaze")
     run = out / "rounds" / f"round_{round_:02d}"
     train = TrainConfig.from_dict(
         {
@@ -281,9 +282,9 @@ def _round(
     # Always resume: a round killed after its config.json but before its first checkpoint
     # starts afresh (fit's rule), one killed later goes on from its newest checkpoint.
     fit(train, run, resume=True, overwrite=False, progress=progress)
-    lap("train")  # with the attention maps of a Model2/3 (its frozen net over every frame)
+    laps.lap("train")  # with the attention maps of a Model2/3 (its frozen net over every frame)
     curve = _curve(run, base, config, progress, ray)
-    lap("curve")
+    laps.lap("curve")
     return {
         "round": round_,
         "beta": config.beta(round_),
@@ -291,7 +292,7 @@ def _round(
         "drives": summarise(drives),
         "frames": int(sum(d["steps"] for d in drives)),
         "curve": curve,
-        "seconds": _rounded(seconds),
+        "seconds": laps.seconds,
     }
 
 
