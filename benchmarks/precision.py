@@ -26,10 +26,12 @@ from pathlib import Path
 
 from driving import scored  # benchmarks/driving.py: the closed loop, cached beside the run
 from gazedrive import machine
+from gazedrive.data.info import DatasetInfo
 from gazedrive.eval.closed_loop import held_out_seeds
 from gazedrive.eval.stats import t_interval
 from gazedrive.reproduce.scales import SCALES
 from gazedrive.sim.collect import CollectConfig, collect
+from gazedrive.sim.oracles import dataset_oracle
 from gazedrive.train.config import resolve_config
 from gazedrive.train.loop import fit
 from gazedrive.train.precision import bf16_supported
@@ -74,10 +76,13 @@ def main() -> None:
             camera=scale.camera,
         )
         collect(config, data, workers=args.workers, resume=data.exists(), progress=False)
+    collected = DatasetInfo.read(data).collect
+    expert = dataset_oracle(collected)  # the drives score against the data's own oracle
     print(f"CPU: {machine.describe()}; native bf16: {bf16_supported()}")
     print(
         f"scale {args.scale}: {scale.episodes} episodes, Model1 + speed, {scale.driver_epochs} "
-        f"epochs (batch {scale.driver_batch}); {len(tracks)} held-out tracks from {tracks[0]}"
+        f"epochs (batch {scale.driver_batch}); {len(tracks)} held-out tracks from {tracks[0]}; "
+        f"oracle {expert[0]}"
     )
     rows: dict[str, list[dict]] = {"fp32": [], "bf16": []}
     for seed in range(args.seeds):
@@ -86,7 +91,14 @@ def main() -> None:
             started = time.perf_counter()
             trained(data, run, seed, scale.driver_epochs, scale.driver_batch, precision)
             history = metrics(run)
-            drive = scored(run, tracks, args.workers, run / "closed_loop_eval.json")
+            drive = scored(
+                run,
+                tracks,
+                args.workers,
+                run / "closed_loop_eval.json",
+                collected["camera"],
+                expert,
+            )
             row = {
                 "images_per_s": statistics.median(
                     r["images_per_s"] for r in history if "images_per_s" in r

@@ -207,3 +207,48 @@ def test_a_study_resumes_only_with_the_settings_its_runs_were_trained_with(repro
     with pytest.raises(GazedriveError, match="exists and is not a fusion study"):
         study_fusion(reproduction, run, FusionStudyConfig(**tiny), False)
     assert sorted(p.name for p in run.iterdir()) == before
+
+
+def test_a_study_trains_every_driver_in_the_precision_it_started_with(reproduction, tmp_path):
+    from gazedrive.train.precision import resolve_precision
+
+    tiny = FusionStudyConfig(seeds=1, epochs=1, fusions=(), tracks=1, max_steps=20, workers=1)
+    new = tmp_path / "new_study"
+    study_fusion(reproduction, new, tiny, False)
+    started = json.loads((new / "config.json").read_text())
+    # A new study decides once, by --precision auto's rule for a driver here.
+    assert started["precision"] == resolve_precision("driver", "auto")
+    assert f"drivers trained in {started['precision']}" in (new / "study.md").read_text()
+
+    def precision_of(out) -> str:
+        return json.loads((out / "seed_0" / "model1" / "config.json").read_text())["precision"]
+
+    assert precision_of(new) == started["precision"]
+    # A study that started in one precision trains every run in it, whatever auto says now.
+    studies = {}
+    for precision in ("fp32", "bf16"):
+        out = studies[precision] = tmp_path / precision
+        out.mkdir()
+        (out / "config.json").write_text(json.dumps({**started, "precision": precision}))
+        study_fusion(reproduction, out, tiny, False)
+        assert precision_of(out) == precision
+    # A study saved before the setting existed trained its drivers in fp32 (auto gave drivers
+    # fp32 on every CPU then): it resumes as it is, nothing retrained, and now says so.
+    out = studies["fp32"]
+    run = out / "seed_0" / "model1"
+    stamp = (run / "weights.safetensors").stat().st_mtime_ns
+    eval_before = (run / "study_eval.json").read_text()
+    older = {k: v for k, v in started.items() if k != "precision"}
+    (out / "config.json").write_text(json.dumps(older))
+    study_fusion(reproduction, out, tiny, False)
+    assert (run / "weights.safetensors").stat().st_mtime_ns == stamp
+    assert (run / "study_eval.json").read_text() == eval_before
+    assert json.loads((out / "config.json").read_text())["precision"] == "fp32"
+    # A run trained in another precision than its study's is refused at the run, by name.
+    (out / "config.json").write_text(json.dumps({**started, "precision": "bf16"}))
+    with pytest.raises(
+        GazedriveError,
+        match=r"model1/config\.json: trained with .*the drivers' training precision "
+        r"'fp32' → 'bf16'",
+    ):
+        study_fusion(reproduction, out, tiny, False)

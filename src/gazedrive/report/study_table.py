@@ -143,7 +143,9 @@ def study_caption(summary: dict) -> str:
     return (
         f"Fusion study: {summary['seeds']} seed{'s' * (summary['seeds'] != 1)}, "
         f"{cfg['epochs']} epoch{'s' * (cfg['epochs'] != 1)}, speed input "
-        f"{'on' if cfg['speed_input'] else 'off'}, {dagger_text(summary)}; offline MSE (eq. 6) "
+        f"{'on' if cfg['speed_input'] else 'off'}"
+        + (f", drivers trained in {cfg['precision']}" if "precision" in cfg else "")
+        + f", {dagger_text(summary)}; offline MSE (eq. 6) "
         f"on the test episodes; closed loop on {cfg['tracks']} held-out tracks × ≤ "
         f"{cfg['max_steps']} steps (reward; laps finished of the tracks). Intervals: 95 % "
         "Student t over training seeds; differences paired by seed. Beside them, the reward "

@@ -62,7 +62,7 @@ from gazedrive.study.fusion_summary import (  # noqa: F401 (the study's API, re-
     mse_vs_reward,
     summarise_study,
 )
-from gazedrive.study.resume import check_study_folder, check_trained_run
+from gazedrive.study.resume import check_study_folder, check_trained_run, study_precision
 from gazedrive.train.checkpoint import last_complete_epoch
 from gazedrive.train.dagger import RUN_FILES, picked_round
 from gazedrive.train.dagger_config import DAGGER_RESUME, DaggerConfig
@@ -290,6 +290,7 @@ def study_run(job: RunJob) -> dict:
             batch_size=config.batch_size,
             seed=seed,
             threads=config.workers,
+            precision=job.settings["precision"],
             **options,
         )
         fit(train, run, resume=True, progress=False)
@@ -335,6 +336,7 @@ def study_fusion(
     settings = {"study": "fusion", "root": str(root.absolute()), **asdict(config)}
     settings["dagger_settings"] = improve.settings if improve else None
     settings["dagger_from"] = improve.source if improve else None  # informative: not compared
+    settings["precision"] = study_precision(out)
     earlier = check_study_folder(out, settings)
     write_json(out / "config.json", settings)
     # study_eval.json files written before they recorded max_steps were driven with the
@@ -369,7 +371,14 @@ def study_fusion(
         state = {"phase": phase, "runs_done": done, "runs": len(jobs)}
         state["complete"] = done == len(jobs) and (phase == "shifts" or not shifts)
         dagger_info = {"settings": improve.settings, "source": improve.source} if improve else None
-        summary = summarise_study(results, config, rows, dagger=dagger_info, progress=state)
+        summary = summarise_study(
+            results,
+            config,
+            rows,
+            dagger=dagger_info,
+            progress=state,
+            precision=settings["precision"],
+        )
         _write_study(out, summary)
         return summary
 

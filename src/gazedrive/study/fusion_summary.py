@@ -48,6 +48,7 @@ def summarise_study(
     rows: list | None = None,
     dagger: dict | None = None,
     progress: dict | None = None,
+    precision: str | None = None,
 ) -> dict:
     """Per variant: the seeds' rows, mean and t interval per metric, paired difference to
     Model1 (same seeds). ``bounds``: for each fusion studied with both the true gaze map and
@@ -78,8 +79,10 @@ def summarise_study(
                 if _common(results.get(bound.name, []), net_rows):
                     pair = _paired(results[bound.name], net_rows, METRICS)
                     bounds[f"{bound.name} − {net.name}"] = pair
+    # The drivers' training precision (the study's settings: decided once, at its start).
+    precision_entry = {} if precision is None else {"precision": precision}
     summary = {
-        "config": asdict(config),
+        "config": {**asdict(config), **precision_entry},
         "seeds": config.seeds,
         "dagger": dagger,
         "progress": progress,

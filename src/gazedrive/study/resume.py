@@ -17,13 +17,14 @@ from gazedrive.train.dagger_config import RESUME_FREE
 # run it already has is reused as it is), the closed-loop sizes (each run's evaluation
 # records its own and is redone when they differ) and the worker count. Named as what must
 # match, not what may change, so a setting added or dropped later does not lock old studies.
-TRAINING_SETTINGS = ("epochs", "batch_size", "speed_input")
+TRAINING_SETTINGS = ("epochs", "batch_size", "speed_input", "precision")
 # With --dagger every run is DAgger'd too, with the settings the study read from RUN_DIR: a
 # study folder is one with DAgger or one without, and its DAgger runs all ran alike.
 DAGGER_SETTINGS = ("dagger", "dagger_settings")
 MUST_MATCH = ("root", *TRAINING_SETTINGS, *DAGGER_SETTINGS)
-# What a study saved before a setting existed ran with.
-BEFORE = {"dagger": False, "dagger_settings": None}
+# What a study saved before a setting existed ran with (a driver's `--precision auto` was
+# fp32 on every CPU then: drivers were not validated in bf16).
+BEFORE = {"dagger": False, "dagger_settings": None, "precision": "fp32"}
 # As `gazedrive study fusion` takes them (FusionStudyConfig's fields; this module is below it).
 OPTION_NAMES = {
     "root": "RUN_DIR",
@@ -31,6 +32,7 @@ OPTION_NAMES = {
     "batch_size": "--batch-size",
     "dagger": "--dagger",
     "dagger_settings": "the DAgger settings read from RUN_DIR",
+    "precision": "the drivers' training precision",
 }
 STUDY_RESUME = ResumeRule("fusion study", must_match=MUST_MATCH, option_names=OPTION_NAMES)
 # Each run the study kept must have been trained as the study trains.
@@ -40,6 +42,20 @@ TRAINED_RUN = ResumeRule(
     option_names=OPTION_NAMES,
     refusal="trained with other settings than the study's",
 )
+
+
+def study_precision(out: Path) -> str:
+    """The precision every driver of the study at ``out`` trains in: the one it was started
+    with, else what ``--precision auto`` gives a driver on this machine now. Decided once, so
+    that a study resumed after an upgrade that changed auto's choice, or run on Ray nodes of
+    other CPUs, does not train its later runs otherwise than its first."""
+    from gazedrive.train.precision import resolve_precision
+
+    path = out / "config.json"
+    saved = read_json(path, "a fusion study's config") if path.is_file() else None
+    if isinstance(saved, dict) and saved.get("study") == "fusion":
+        return str(saved.get("precision", BEFORE["precision"]))
+    return resolve_precision("driver", "auto")
 
 
 def check_study_folder(out: Path, settings: dict) -> dict:
