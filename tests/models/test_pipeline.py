@@ -164,14 +164,18 @@ def test_other_frame_sizes_reach_the_models_as_96_pixels_the_same_way():
     from gazedrive.data.frames import frames_to_input, model_frames
     from gazedrive.models.driver import Driver
 
-    frames = np.random.default_rng(1).integers(0, 256, (3, 128, 128, 3), dtype=np.uint8)
-    for hud in (0, 16):
-        pipeline = Pipeline(Driver(), "raw", frame_shape=(128, 128), hud=hud)
-        stored = model_frames(frames, hud)
-        assert stored.shape == (3, 96, 96, 3) and stored.dtype == torch.uint8
-        with torch.no_grad():
-            assert torch.equal(pipeline.scaled(torch.from_numpy(frames)), frames_to_input(stored))
-    assert int(stored[:, -12:].max()) == 0  # 16 of 128 HUD rows are 12 of 96
+    # 96-pixel frames take the loader's uint8 shortcut (no resize): the same bytes still.
+    for side, huds in ((128, (0, 16)), (96, (0, 12))):
+        frames = np.random.default_rng(side).integers(0, 256, (3, side, side, 3), dtype=np.uint8)
+        for hud in huds:
+            pipeline = Pipeline(Driver(), "raw", frame_shape=(side, side), hud=hud)
+            stored = model_frames(frames, hud)
+            assert stored.shape == (3, 96, 96, 3) and stored.dtype == torch.uint8
+            with torch.no_grad():
+                scaled = pipeline.scaled(torch.from_numpy(frames))
+                assert torch.equal(scaled, frames_to_input(stored))
+        assert int(stored[:, -12:].max()) == 0  # 16 of 128 HUD rows are 12 of 96
+    assert torch.equal(stored[:, :-12], torch.from_numpy(frames[:, :-12]))  # 96: kept as is
 
 
 def test_roadsal_map_normalisation_peak_one_and_floor():

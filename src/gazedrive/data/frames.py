@@ -12,6 +12,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from gazedrive.data.hud import mask_hud
+
 MODEL_SIZE = 96  # RoadSal's and the driver's input side (section 2.3)
 
 
@@ -34,6 +36,10 @@ def resize_to_model(x: torch.Tensor) -> torch.Tensor:
 
 def model_frames(frames: np.ndarray, rows: int, chunk: int = 256) -> torch.Tensor:
     """Raw uint8 (N, H, W, 3) → the models' uint8 (N, 96, 96, 3): HUD rows zeroed, resized."""
+    if tuple(frames.shape[1:3]) == (MODEL_SIZE, MODEL_SIZE):
+        # Nothing to resize: zeroing the rows in uint8 gives the float path's bytes (× 1 and
+        # × 0 are exact) without its two conversions, a third of a DAgger round's loading.
+        return torch.from_numpy(mask_hud(np.ascontiguousarray(frames, dtype=np.uint8), rows))
     out = []
     keep = hud_keep(frames.shape[1], rows)
     for start in range(0, len(frames), chunk):
