@@ -10,7 +10,12 @@ spread of fp32 (its standard deviation over seeds). This decides whether the dri
 ``gazedrive.train.defaults.BF16_AUTO_TASKS``: bf16 is "validated" for a task when its paired
 differences lie within that spread.
 
-    python benchmarks/precision.py --out runs/precision [--scale default] [--seeds 3]
+With ``--dagger`` each base driver is then improved by the scale's DAgger rounds (the
+rounds fine-tune in the base run's precision, on the DAgger tracks its seed picks) and the
+DAgger'd drivers are compared the same way, with DAgger's wall time: the drivers that finish
+laps, and the training the precision speeds up most.
+
+    python benchmarks/precision.py --out runs/precision [--scale default] [--seeds 3] [--dagger]
 
 Needs a CPU with native bf16 (AVX512-BF16 or AMX) to mean anything; elsewhere bf16 is
 emulated and slow. Everything is kept under --out (a rerun skips what is done).
@@ -63,6 +68,7 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--tracks", type=int, help="held-out tracks (scale: driving_tracks)")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--dagger", action="store_true", help="also compare the DAgger'd drivers")
     args = parser.parse_args()
     scale = SCALES[args.scale]
     tracks = held_out_seeds(args.tracks or scale.driving_tracks)
@@ -85,12 +91,17 @@ def main() -> None:
         f"oracle {expert[0]}"
     )
     rows: dict[str, list[dict]] = {"fp32": [], "bf16": []}
+    dagger_rows: dict[str, list[dict]] = {"fp32": [], "bf16": []}
     for seed in range(args.seeds):
         for precision in rows:
             run = out / f"seed_{seed}" / precision
             started = time.perf_counter()
             trained(data, run, seed, scale.driver_epochs, scale.driver_batch, precision)
             history = metrics(run)
+            if args.dagger:
+                dagger_rows[precision].append(
+                    daggered(run, seed, scale, tracks, args.workers, collected, expert)
+                )
             drive = scored(
                 run,
                 tracks,
@@ -108,12 +119,66 @@ def main() -> None:
                 "laps": drive["laps_finished"] / drive["tracks"],
             }
             rows[precision].append(row)
+            took = f"{time.perf_counter() - started:.0f} s"
             print(
                 f"seed {seed} {precision}: {row['images_per_s']:.0f} images/s, val MSE "
                 f"{row['val_loss']:.5f}, reward {row['reward']:.1f}, laps {row['laps']:.0%} "
-                f"({time.perf_counter() - started:.0f} s)"
+                f"({took}{' with its DAgger and drives' if args.dagger else ''})"
             )
     labels = {"images_per_s": "images/s", "val_loss": "val MSE", "reward": "reward", "laps": "laps"}
+    compare(rows, labels)
+    if args.dagger:
+        for precision, per_seed in dagger_rows.items():
+            for seed, row in enumerate(per_seed):
+                print(
+                    f"seed {seed} {precision} + DAgger: reward {row['reward']:.1f}, laps "
+                    f"{row['laps']:.0%}, DAgger {row['seconds']:.0f} s (fine-tuning "
+                    f"{row['train_seconds']:.0f} s)"
+                )
+        dagger_labels = {
+            "reward": "reward after DAgger",
+            "laps": "laps after DAgger",
+            "seconds": "DAgger's wall seconds",
+            "train_seconds": "DAgger's fine-tuning seconds",
+        }
+        compare(dagger_rows, dagger_labels)
+
+
+def daggered(
+    base: Path, seed: int, scale, tracks: list[int], workers: int, collected: dict, expert
+) -> dict:
+    """The scale's DAgger from ``base`` (kept under it), its drive of the held-out tracks
+    and its wall time, whole and fine-tuning's (from dagger.json's per-round seconds)."""
+    from gazedrive.train.dagger import DaggerConfig, dagger
+
+    run = base.parent / f"{base.name}_dagger"
+    config = DaggerConfig(
+        rounds=scale.dagger_rounds,
+        drives_per_round=scale.dagger_drives,
+        max_steps=scale.dagger_steps,
+        epochs_per_round=scale.dagger_epochs,
+        curve_tracks=scale.dagger_curve_tracks,
+        workers=workers,
+        seed=seed,
+    )
+    timing = run / "dagger_seconds.json"
+    if not timing.is_file():  # timed once, when it ran (a rerun reads it back)
+        started = time.perf_counter()
+        dagger(base, run, config, progress=False)
+        timing.write_text(json.dumps({"seconds": time.perf_counter() - started}))
+    rounds = json.loads((run / "dagger.json").read_text())["rounds"]
+    drive = scored(run, tracks, workers, run / "closed_loop_eval.json", collected["camera"], expert)
+    return {
+        "reward": drive["reward"],
+        "laps": drive["laps_finished"] / drive["tracks"],
+        "seconds": json.loads(timing.read_text())["seconds"],
+        "train_seconds": sum(r.get("seconds", {}).get("train", 0.0) for r in rounds),
+    }
+
+
+def compare(rows: dict[str, list[dict]], labels: dict[str, str]) -> None:
+    """Per metric: the mean [95 % t] of each precision, the paired bf16 − fp32 and fp32's
+    seed-to-seed standard deviation."""
     for key, label in labels.items():
         fp32 = [r[key] for r in rows["fp32"]]
         bf16 = [r[key] for r in rows["bf16"]]

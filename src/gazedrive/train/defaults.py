@@ -58,10 +58,14 @@ TASK_DEFAULTS: dict[str, dict[str, Any]] = {
 }
 
 # Where `--precision auto` trains in bf16 (with fp32 master weights) on a CPU with native
-# bf16: the tasks whose validation loss matched fp32 in benchmarks/train.py (RoadSal: equal
-# to 1e-4 after 3 epochs, ×2–3 faster). The driver also trains ×2 faster in bf16 but its
-# validation MSE moved by up to 8 % against fp32, so drivers and Net1 stay fp32 by default.
-BF16_AUTO_TASKS = ("roadsal",)
+# bf16: the tasks whose bf16 runs matched fp32's within fp32's own seed-to-seed spread.
+# RoadSal: validation loss equal to 1e-4 after 3 epochs (benchmarks/train.py), ×2–3 faster.
+# The drivers: benchmarks/precision.py --seeds 5 --dagger on the racing oracle's data
+# (BENCHMARKS.md, 2026-12-21): validation MSE, closed-loop reward and laps, before and after
+# DAgger, paired by seed, all within fp32's spread, ×1.6 faster per epoch. (An earlier check
+# on the pursuit oracle's data had one bf16 seed of three whose last hidden layer died;
+# fp32's drivers run on 2–9 of those 10 units too.) Net1 and SalFCN are not validated.
+BF16_AUTO_TASKS = ("roadsal", "driver")
 
 # λ1, λ2 of eq. 5, chosen by the sweep in benchmarks/lambda_sweep.py (see train_readme).
 DEFAULT_LAMBDA1 = 0.1

@@ -193,7 +193,8 @@ class TrainOptions(StageConfig):
         default="fp32",
         metadata={
             "help": "auto: bf16 compute with fp32 master weights where the CPU has native bf16 "
-            "and it was validated (RoadSal), else fp32; the run saves fp32 or bf16",
+            "and it was validated (RoadSal, the drivers) and is timed faster, else fp32; the run "
+            "saves fp32 or bf16",
             "choices": PRECISIONS,
             "default_text": "auto",
         },
