@@ -217,7 +217,7 @@ def test_a_study_trains_every_driver_in_the_precision_it_started_with(reproducti
     study_fusion(reproduction, new, tiny, False)
     started = json.loads((new / "config.json").read_text())
     # A new study decides once, by --precision auto's rule for a driver here.
-    assert started["precision"] == resolve_precision("driver", "auto")
+    assert started["precision"] == resolve_precision("driver", "auto", threads=tiny.workers)
     assert f"drivers trained in {started['precision']}" in (new / "study.md").read_text()
 
     def precision_of(out) -> str:

@@ -58,6 +58,24 @@ def test_auto_takes_bf16_only_where_native_validated_and_measured_faster(own_cac
         precision_decision("driver", "fp16")
 
 
+def test_auto_is_timed_on_the_threads_the_run_will_train_with(own_cache):
+    import torch
+
+    before = torch.get_num_threads()
+    other = 1 if before != 1 else 2
+    decision = precision_decision("driver", "auto", threads=other)
+    assert torch.get_num_threads() == before  # timed on `other`, then put back
+    assert resolve_config("driver", "x", threads=other).precision == decision["precision"]
+    if bf16_supported():  # timed, and cached under the run's thread count, not the process's
+        machines = json.loads(own_cache.read_text())["machines"]
+        assert machine_key(other) != machine_key() and "driver" in machines[machine_key(other)]
+        assert machine_key() not in machines
+        assert (
+            decision["measured"]["images_per_s"]
+            == (machines[machine_key(other)]["driver"]["images_per_s"])
+        )
+
+
 def test_the_timed_step_is_the_real_models_training_step():
     timing = time_training_steps("roadsal", batch=8, steps=1)
     assert timing["batch"] == 8 and set(timing["images_per_s"]) == {"fp32", "bf16"}

@@ -336,7 +336,7 @@ def study_fusion(
     settings = {"study": "fusion", "root": str(root.absolute()), **asdict(config)}
     settings["dagger_settings"] = improve.settings if improve else None
     settings["dagger_from"] = improve.source if improve else None  # informative: not compared
-    settings["precision"] = study_precision(out)
+    settings["precision"] = study_precision(out, config.workers)
     earlier = check_study_folder(out, settings)
     write_json(out / "config.json", settings)
     # study_eval.json files written before they recorded max_steps were driven with the

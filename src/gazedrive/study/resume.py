@@ -44,9 +44,10 @@ TRAINED_RUN = ResumeRule(
 )
 
 
-def study_precision(out: Path) -> str:
+def study_precision(out: Path, threads: int) -> str:
     """The precision every driver of the study at ``out`` trains in: the one it was started
-    with, else what ``--precision auto`` gives a driver on this machine now. Decided once, so
+    with, else what ``--precision auto`` gives a driver on this machine now, timed on the
+    ``threads`` its runs train with. Decided once, so
     that a study resumed after an upgrade that changed auto's choice, or run on Ray nodes of
     other CPUs, does not train its later runs otherwise than its first."""
     from gazedrive.train.precision import resolve_precision
@@ -55,7 +56,7 @@ def study_precision(out: Path) -> str:
     saved = read_json(path, "a fusion study's config") if path.is_file() else None
     if isinstance(saved, dict) and saved.get("study") == "fusion":
         return str(saved.get("precision", BEFORE["precision"]))
-    return resolve_precision("driver", "auto")
+    return resolve_precision("driver", "auto", threads=threads)
 
 
 def check_study_folder(out: Path, settings: dict) -> dict:

@@ -87,6 +87,8 @@ def resolve_config(task: str, data: str, **options: Any) -> TrainConfig:
         raise ValueError(f"unknown training option(s): {', '.join(unknown)}")
     values = absolute_paths({**TASK_DEFAULTS[task], **given, "task": task, "data": str(data)})
     device = "cuda" if torch.cuda.is_available() else "cpu"
-    values["precision"] = resolve_precision(task, values.get("precision", "auto"), device)
     values["threads"] = int(values.get("threads") or torch.get_num_threads())
+    values["precision"] = resolve_precision(
+        task, values.get("precision", "auto"), device, values["threads"]
+    )
     return TrainConfig(**values)

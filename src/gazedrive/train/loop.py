@@ -298,7 +298,7 @@ def run_description(config: TrainConfig, task: Task) -> dict[str, Any]:
         "versions": {"gazedrive": __version__, "torch": torch.__version__},
         # What decided --precision auto (gazedrive.train.precision), and where it ran.
         "precision_choice": precision_record(
-            config.task, "cuda" if torch.cuda.is_available() else "cpu"
+            config.task, "cuda" if torch.cuda.is_available() else "cpu", config.threads
         ),
         "cpu": {"name": machine.cpu_name(), **machine.cpu_features()},
     }

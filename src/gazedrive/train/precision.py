@@ -58,14 +58,27 @@ def cache_dir() -> Path:
     return Path(base) / "gazedrive"
 
 
-def machine_key() -> str:
+def machine_key(threads: int | None = None) -> str:
     """What a timing holds for: this CPU, its features, torch's and gazedrive's versions,
-    and the threads the step runs on."""
+    and the threads the step runs on (``threads``: the ones the run will train with; by
+    default the process's present count)."""
     features = ",".join(sorted(f for f, on in cpu_features().items() if on))
     return (
         f"{cpu_name()} [{features}] torch {torch.__version__} gazedrive {__version__} "
-        f"threads {torch.get_num_threads()}"
+        f"threads {threads or torch.get_num_threads()}"
     )
+
+
+@contextlib.contextmanager
+def _torch_threads(threads: int | None):
+    """torch's intra-op threads set to ``threads`` for the block (None: left as they are)."""
+    before = torch.get_num_threads()
+    if threads:
+        torch.set_num_threads(threads)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 def _model(task: str) -> torch.nn.Module:
@@ -90,9 +103,17 @@ def _model(task: str) -> torch.nn.Module:
 TIMED_BATCH = 64  # the drivers' batch; RoadSal's 300 gives the same ratio at 5× the wait
 
 
-def time_training_steps(task: str, batch: int = TIMED_BATCH, steps: int = 3) -> dict[str, Any]:
+def time_training_steps(
+    task: str, batch: int = TIMED_BATCH, steps: int = 3, threads: int | None = None
+) -> dict[str, Any]:
     """Images per second of the task's training step in fp32 (channels_last) and bf16 (fp32
-    master weights), median of ``steps`` after two warm-up steps, interleaved."""
+    master weights), median of ``steps`` after two warm-up steps, interleaved, on
+    ``threads`` threads (None: the process's)."""
+    with _torch_threads(threads):
+        return _time_training_steps(task, batch, steps)
+
+
+def _time_training_steps(task: str, batch: int, steps: int) -> dict[str, Any]:
     generator = torch.Generator().manual_seed(0)
     frames = torch.randint(0, 256, (batch, 96, 96, 3), dtype=torch.uint8, generator=generator)
     variants = {}
@@ -144,31 +165,37 @@ def _read_cache() -> dict[str, Any]:
     return cache
 
 
-def cached_speeds(task: str) -> dict[str, Any] | None:
-    """This machine's cached timing of ``task``, or None (nothing is measured here)."""
-    entry = _read_cache()["machines"].get(machine_key(), {}).get(task)
+def cached_speeds(task: str, threads: int | None = None) -> dict[str, Any] | None:
+    """This machine's cached timing of ``task`` on ``threads``, or None (nothing is measured
+    here)."""
+    entry = _read_cache()["machines"].get(machine_key(threads), {}).get(task)
     ok = isinstance(entry, dict) and isinstance(entry.get("images_per_s"), dict)
     return entry if ok and {"fp32", "bf16"} <= set(entry["images_per_s"]) else None
 
 
-def measured_speeds(task: str) -> dict[str, Any]:
-    """This machine's timing of ``task`` (:func:`time_training_steps`), from the cache or
-    measured now and cached."""
-    entry = cached_speeds(task)
+def measured_speeds(task: str, threads: int | None = None) -> dict[str, Any]:
+    """This machine's timing of ``task`` on ``threads`` (:func:`time_training_steps`), from
+    the cache or measured now and cached."""
+    entry = cached_speeds(task, threads)
     if entry is not None:
         return {**entry, "cached": True}
     cache = _read_cache()
     path = cache_dir() / CACHE_NAME
-    key = machine_key()
-    entry = time_training_steps(task)
+    key = machine_key(threads)
+    entry = time_training_steps(task, threads=threads)
     cache["machines"].setdefault(key, {})[task] = entry
     with contextlib.suppress(OSError):  # a read-only home: chosen all the same, not remembered
         write_json(path, cache)
     return {**entry, "cached": False}
 
 
-def precision_decision(task: str, precision: str, device: str = "cpu") -> dict[str, Any]:
-    """The precision a run of ``task`` trains in, and what decided it (for config.json)."""
+def precision_decision(
+    task: str, precision: str, device: str = "cpu", threads: int | None = None
+) -> dict[str, Any]:
+    """The precision a run of ``task`` on ``threads`` threads trains in, and what decided it
+    (for config.json). Timed on the threads the run trains with, so that the choice does
+    not hang on whatever count the deciding process happens to have (a training before it
+    in the same process sets its own)."""
     if precision not in PRECISIONS:
         raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
     if precision != "auto":
@@ -183,7 +210,7 @@ def precision_decision(task: str, precision: str, device: str = "cpu") -> dict[s
         }
     if device == "cuda":
         return {"asked": "auto", "precision": "bf16", "why": "native bf16 on the GPU, validated"}
-    speeds = measured_speeds(task)
+    speeds = measured_speeds(task, threads)
     rates = speeds["images_per_s"]
     faster = rates["bf16"] >= MARGIN * rates["fp32"]
     return {
@@ -199,17 +226,19 @@ def precision_decision(task: str, precision: str, device: str = "cpu") -> dict[s
     }
 
 
-def resolve_precision(task: str, precision: str, device: str = "cpu") -> str:
-    return precision_decision(task, precision, device)["precision"]
+def resolve_precision(
+    task: str, precision: str, device: str = "cpu", threads: int | None = None
+) -> str:
+    return precision_decision(task, precision, device, threads)["precision"]
 
 
-def precision_record(task: str, device: str = "cpu") -> dict[str, Any]:
+def precision_record(task: str, device: str = "cpu", threads: int | None = None) -> dict[str, Any]:
     """For a run's config.json: what ``--precision auto`` would weigh for ``task`` here."""
     return {
         "rule": f"auto = bf16 only where bf16 is native, validated for the task and measured "
         f"≥ {MARGIN:g}× faster than fp32 on this machine",
         "native_bf16": bf16_supported(device),
         "validated": task in BF16_AUTO_TASKS,
-        "measured": cached_speeds(task),
+        "measured": cached_speeds(task, threads),
         "cache": str(cache_dir() / CACHE_NAME),
     }
