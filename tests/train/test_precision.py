@@ -66,7 +66,7 @@ def test_auto_is_timed_on_the_threads_the_run_will_train_with(own_cache):
     decision = precision_decision("driver", "auto", threads=other)
     assert torch.get_num_threads() == before  # timed on `other`, then put back
     assert resolve_config("driver", "x", threads=other).precision == decision["precision"]
-    if bf16_supported():  # timed, and cached under the run's thread count, not the process's
+    if bf16_supported() and precision.timed_threads(other) != precision.timed_threads(None):
         machines = json.loads(own_cache.read_text())["machines"]
         assert machine_key(other) != machine_key() and "driver" in machines[machine_key(other)]
         assert machine_key() not in machines
@@ -74,6 +74,9 @@ def test_auto_is_timed_on_the_threads_the_run_will_train_with(own_cache):
             decision["measured"]["images_per_s"]
             == (machines[machine_key(other)]["driver"]["images_per_s"])
         )
+    # More threads than cores are timed (and cached) as the cores: they only share them.
+    assert precision.timed_threads(10**6) == precision.usable_cores()
+    assert resolve_config("driver", "x", threads=10**6).threads == 10**6
 
 
 def test_the_timed_step_is_the_real_models_training_step():

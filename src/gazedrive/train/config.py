@@ -88,7 +88,8 @@ def resolve_config(task: str, data: str, **options: Any) -> TrainConfig:
     values = absolute_paths({**TASK_DEFAULTS[task], **given, "task": task, "data": str(data)})
     device = "cuda" if torch.cuda.is_available() else "cpu"
     values["threads"] = int(values.get("threads") or torch.get_num_threads())
-    values["precision"] = resolve_precision(
-        task, values.get("precision", "auto"), device, values["threads"]
-    )
-    return TrainConfig(**values)
+    # Checked first (a bad --threads or --precision is refused by name), then auto is
+    # decided on the validated thread count.
+    config = TrainConfig(**{"precision": "auto", **values})
+    precision = resolve_precision(task, config.precision, device, config.threads)
+    return dataclasses.replace(config, precision=precision)

@@ -29,7 +29,7 @@ import torch
 
 from gazedrive import __version__
 from gazedrive.io import write_json
-from gazedrive.machine import cpu_features, cpu_name, native_bf16
+from gazedrive.machine import cpu_features, cpu_name, native_bf16, usable_cores
 from gazedrive.train.defaults import BF16_AUTO_TASKS, PRECISIONS
 from gazedrive.train.schedules import ComputeCopy
 
@@ -65,8 +65,14 @@ def machine_key(threads: int | None = None) -> str:
     features = ",".join(sorted(f for f, on in cpu_features().items() if on))
     return (
         f"{cpu_name()} [{features}] torch {torch.__version__} gazedrive {__version__} "
-        f"threads {threads or torch.get_num_threads()}"
+        f"threads {timed_threads(threads)}"
     )
+
+
+def timed_threads(threads: int | None) -> int:
+    """The thread count a timing runs on and is cached under: the run's, but no more than
+    the cores this process may use (more threads only share them, and are timed as them)."""
+    return min(threads or torch.get_num_threads(), usable_cores())
 
 
 @contextlib.contextmanager
@@ -74,7 +80,7 @@ def _torch_threads(threads: int | None):
     """torch's intra-op threads set to ``threads`` for the block (None: left as they are)."""
     before = torch.get_num_threads()
     if threads:
-        torch.set_num_threads(threads)
+        torch.set_num_threads(timed_threads(threads))
     try:
         yield
     finally:
