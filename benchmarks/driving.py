@@ -136,15 +136,8 @@ def main() -> None:
         batch = scale.driver_batch
         plain = trained(data, folder / "model1", seed, epochs, batch)
         speed = trained(data, folder / "model1_speed", seed, epochs, batch, speed_input=True)
-        config = DaggerConfig(
-            rounds=rounds,
-            drives_per_round=drives,
-            max_steps=scale.dagger_steps,
-            epochs_per_round=scale.dagger_epochs,
-            curve_tracks=scale.dagger_curve_tracks,
-            workers=args.workers,
-            seed=seed,
-        )
+        settings = {**scale.dagger_settings(), "rounds": rounds, "drives_per_round": drives}
+        config = DaggerConfig(**settings, workers=args.workers, seed=seed)
         dagger(speed, folder / "model1_dagger", config, progress=False)
         runs = {
             "Model1": plain,

@@ -152,15 +152,7 @@ def daggered(
     from gazedrive.train.dagger import DaggerConfig, dagger
 
     run = base.parent / f"{base.name}_dagger"
-    config = DaggerConfig(
-        rounds=scale.dagger_rounds,
-        drives_per_round=scale.dagger_drives,
-        max_steps=scale.dagger_steps,
-        epochs_per_round=scale.dagger_epochs,
-        curve_tracks=scale.dagger_curve_tracks,
-        workers=workers,
-        seed=seed,
-    )
+    config = DaggerConfig(**scale.dagger_settings(), workers=workers, seed=seed)
     timing = run / "dagger_seconds.json"
     if not timing.is_file():  # timed once, when it ran (a rerun reads it back)
         started = time.perf_counter()

@@ -112,13 +112,7 @@ def _dagger(scale: Scale, seed_dir: Path, base: str, folder: str, ray: str | Non
     from gazedrive.train.dagger import DaggerConfig, dagger
 
     config = DaggerConfig(
-        rounds=scale.dagger_rounds,
-        drives_per_round=scale.dagger_drives,
-        max_steps=scale.dagger_steps,
-        epochs_per_round=scale.dagger_epochs,
-        curve_tracks=scale.dagger_curve_tracks,
-        workers=scale.workers,
-        seed=int(seed_dir.name.split("_")[1]),
+        **scale.dagger_settings(), workers=scale.workers, seed=int(seed_dir.name.split("_")[1])
     )
     dagger(seed_dir / base, seed_dir / folder, config, ray=ray)
 

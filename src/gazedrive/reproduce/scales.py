@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 from gazedrive.config import StageConfig
 from gazedrive.machine import usable_cores
+from gazedrive.train.dagger_config import SCALE_FIELDS
 
 DRIVING_MODELS = ("model1", "model2", "model3")  # the Table 1 drivers a driving section takes
 
@@ -68,6 +69,10 @@ class Scale(StageConfig):
     dagger_steps: int = 1000
     dagger_curve_tracks: int = 2  # validation tracks driven after every round (the curve)
     driving_tracks: int = 20  # held-out tracks for the driving section (and the oracle)
+
+    def dagger_settings(self) -> dict[str, int]:
+        """This scale's DAgger as DaggerConfig's fields (less the run's seed and workers)."""
+        return {option: getattr(self, name) for name, option in SCALE_FIELDS.items()}
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "driving_models", driving_models(self.driving_models))

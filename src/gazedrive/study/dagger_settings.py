@@ -22,20 +22,12 @@ from pathlib import Path
 
 from gazedrive.errors import GazedriveError
 from gazedrive.io import read_json
-from gazedrive.train.dagger_config import DaggerConfig
+from gazedrive.train.dagger_config import SCALE_FIELDS, DaggerConfig
 
 DAGGER_RUN = Path("runs") / "seed_0" / "model1_dagger" / "dagger.json"
 REPRODUCE_FILE = "reproduce.json"
 # The settings a study records and keeps: every DaggerConfig field but these two.
 PER_RUN = ("seed", "workers")
-# A reproduction scale's field → the DaggerConfig field it sets (reproduce/pipeline.py::_dagger).
-SCALE_FIELDS = {
-    "dagger_rounds": "rounds",
-    "dagger_drives": "drives_per_round",
-    "dagger_steps": "max_steps",
-    "dagger_epochs": "epochs_per_round",
-    "dagger_curve_tracks": "curve_tracks",
-}
 # DaggerConfig's seed range: the study's training seed s drives tracks 500000 + s·10000 + ...
 MAX_SEEDS = DaggerConfig.__dataclass_fields__["seed"].metadata["range"][1] + 1
 

@@ -97,6 +97,15 @@ class DaggerConfig(StageConfig):
         return int(max(tied))
 
 
+# A reproduction scale's field (reproduce/scales.py) → the DaggerConfig field it sets: the
+# one mapping the reproduction, the fusion study (from a reproduce.json) and the benchmarks use.
+SCALE_FIELDS = {
+    "dagger_rounds": "rounds",
+    "dagger_drives": "drives_per_round",
+    "dagger_steps": "max_steps",
+    "dagger_epochs": "epochs_per_round",
+    "dagger_curve_tracks": "curve_tracks",
+}
 # Settings a DAgger folder resumes with changed: the drives do not depend on the worker
 # count, and every round's run is kept, so another pick only copies another round's.
 RESUME_FREE = frozenset({"workers", "pick"})
